@@ -1,0 +1,17 @@
+# app: mission logic, configuration, the route store and the `vigil` command
+# line. Wires the lower layers; does no image maths itself.
+file(GLOB VIGIL_APP_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cpp
+     ${CMAKE_CURRENT_SOURCE_DIR}/src/cli/*.cpp)
+list(REMOVE_ITEM VIGIL_APP_SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/src/main.cpp)
+add_library(vigil_app STATIC ${VIGIL_APP_SOURCES})
+add_library(vigil::app ALIAS vigil_app)
+target_include_directories(vigil_app PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+target_link_libraries(vigil_app PUBLIC vigil_dsp vigil_drivers vigil_rtos_shim
+                      tomlplusplus::tomlplusplus CLI11::CLI11 spdlog::spdlog
+                      nlohmann_json::nlohmann_json opencv_imgcodecs)
+target_compile_definitions(vigil_app PUBLIC VIGIL_VERSION="${PROJECT_VERSION}")
+vigil_target_warnings(vigil_app)
+
+add_executable(vigil ${CMAKE_CURRENT_SOURCE_DIR}/src/main.cpp)
+target_link_libraries(vigil PRIVATE vigil_app)
+vigil_target_warnings(vigil)
