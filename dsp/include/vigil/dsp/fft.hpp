@@ -9,7 +9,7 @@
 
 namespace vigil::dsp {
 
-// Real-to-complex FFT of a fixed even length n, set up once (plans and
+// Real-to-complex FFT of a fixed length n (any n >= 2; even n is fastest), set up once (plans and
 // twiddles are allocated in the constructor; transforms never allocate).
 // Unnormalised, like FFTW: inverse(forward(x)) == n * x.
 // Not thread-safe: one instance per thread.

@@ -30,6 +30,11 @@ struct IccMasks {
   double operator_strip_deg = 40.0;
 };
 
+struct IccPeak {
+  double shift_columns = 0.0;  // image shift, in (-W/2, W/2], sub-column refined
+  double score = 0.0;          // interpolated lambda at the peak
+};
+
 // One reference image's row spectra (conjugated), in split re/im layout for
 // vectorised accumulation. Computed once when a route is loaded.
 class ReferenceSpectrum {
@@ -78,6 +83,14 @@ class Correlator {
   // must be width().
   void correlate(const ReferenceSpectrum& reference, std::span<float> lambda);
 
+  // Refines a peak found by findPeaks() on the lambda of the LAST correlate()
+  // call to the maximum of the band-limited correlation: lambda is a
+  // trigonometric polynomial (its spectrum is the accumulated product), so
+  // Newton steps on its derivative find the true sub-column maximum, where the
+  // three-point parabola is biased by up to ~0.1 column on sharp peaks.
+  // A few microseconds per peak; does not allocate.
+  IccPeak refinePeak(const IccPeak& coarse) const;
+
   // Number of measurement columns that take part (after the masks).
   int keptColumns() const { return kept_columns_; }
 
@@ -94,11 +107,6 @@ class Correlator {
   ReferenceSpectrum measurement_;        // not conjugated
   std::vector<float> acc_re_;
   std::vector<float> acc_im_;
-};
-
-struct IccPeak {
-  double shift_columns = 0.0;  // image shift, in (-W/2, W/2], sub-column refined
-  double score = 0.0;          // interpolated lambda at the peak
 };
 
 // All circular local maxima of lambda strictly above `floor`, refined by a
