@@ -77,6 +77,7 @@ Correlator::Correlator(int width, int height, IccMasks masks)
   measurement_.resize(height, fft_.bins());
   acc_re_.assign(idx(fft_.bins()), 0.0f);
   acc_im_.assign(idx(fft_.bins()), 0.0f);
+  last_spectrum_.assign(idx(fft_.bins()), {0.0f, 0.0f});
 }
 
 void Correlator::computeReferenceSpectrum(const cv::Mat& normalised, ReferenceSpectrum& out) {
@@ -110,13 +111,18 @@ void Correlator::setMeasurement(const cv::Mat& normalised) {
   }
 }
 
-void Correlator::correlate(const ReferenceSpectrum& reference, std::span<float> lambda) {
+void Correlator::correlate(const ReferenceSpectrum& reference, std::span<float> lambda,
+                           std::span<std::complex<float>> spectrum) {
   CV_Assert(reference.height() == height_ && reference.bins() == bins() && lambda.size() == idx(width_));
+  CV_Assert(spectrum.empty() || spectrum.size() == idx(bins()));
   std::fill(acc_re_.begin(), acc_re_.end(), 0.0f);
   std::fill(acc_im_.begin(), acc_im_.end(), 0.0f);
   multiplyAccumulate(reference.re(0), reference.im(0), measurement_.re(0), measurement_.im(0), acc_re_.data(),
                      acc_im_.data(), height_, bins(), idx(bins()), idx(bins()));
-  for (int f = 0; f < bins(); ++f) spectrum_buffer_[idx(f)] = {acc_re_[idx(f)], acc_im_[idx(f)]};
+  for (int f = 0; f < bins(); ++f) last_spectrum_[idx(f)] = {acc_re_[idx(f)], acc_im_[idx(f)]};
+  if (!spectrum.empty()) std::copy(last_spectrum_.begin(), last_spectrum_.end(), spectrum.begin());
+  // A copy for the inverse: FFTW's c2r may overwrite its input.
+  std::copy(last_spectrum_.begin(), last_spectrum_.end(), spectrum_buffer_.begin());
   fft_.inverse(spectrum_buffer_.data(), lambda.data());
   // Unnormalised inverse (factor W) and the sum over kept pixels: divide both
   // out so that lambda is the mean product of normalised pixels.
@@ -125,7 +131,8 @@ void Correlator::correlate(const ReferenceSpectrum& reference, std::span<float> 
   for (float& v : lambda) v *= scale;
 }
 
-IccPeak Correlator::refinePeak(const IccPeak& coarse) const {
+IccPeak Correlator::refinePeak(const IccPeak& coarse, std::span<const std::complex<float>> spectrum) const {
+  CV_Assert(spectrum.size() == idx(bins()));
   const int w = width_;
   const int b = bins();
   const double omega = 2.0 * std::numbers::pi / w;
@@ -138,8 +145,8 @@ IccPeak Correlator::refinePeak(const IccPeak& coarse) const {
     std::complex<double> rot(1.0, 0.0);
     for (int f = 0; f < b; ++f) {
       const double weight = (f == 0 || (w % 2 == 0 && f == w / 2)) ? 1.0 : 2.0;
-      const double ar = acc_re_[idx(f)];
-      const double ai = acc_im_[idx(f)];
+      const double ar = spectrum[idx(f)].real();
+      const double ai = spectrum[idx(f)].imag();
       const double re = ar * rot.real() - ai * rot.imag();  // Re(A e^{i theta})
       const double im = ar * rot.imag() + ai * rot.real();  // Im(A e^{i theta})
       const double k = omega * f;

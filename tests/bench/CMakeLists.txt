@@ -1,1 +1,4 @@
-
+find_package(benchmark REQUIRED)
+add_executable(bench_navigation bench_navigation.cpp)
+target_link_libraries(bench_navigation PRIVATE vigil_dsp benchmark::benchmark)
+vigil_target_warnings(bench_navigation)

@@ -14,13 +14,10 @@
 
 #include "test_data.hpp"
 #include "vigil/dsp/icc.hpp"
-#include "vigil/dsp/patch_normalise.hpp"
+#include "vigil/dsp/panorama_matcher.hpp"
 
-using vigil::dsp::Correlator;
 using vigil::dsp::IccMasks;
 using vigil::dsp::IccPeak;
-using vigil::dsp::PatchNormaliser;
-using vigil::dsp::ReferenceSpectrum;
 
 namespace {
 
@@ -71,37 +68,22 @@ cv::Mat addSensorNoise(const cv::Mat& grey8, std::mt19937& rng, double sigma) {
   return out;
 }
 
-struct Matcher {
-  Matcher(int w, int h, IccMasks masks) : norm(w, h), icc(w, h, masks), lambda(static_cast<std::size_t>(w)) {}
-  void setReference(const cv::Mat& grey) {
-    norm.apply(grey, scratch);
-    icc.computeReferenceSpectrum(scratch, reference);
-  }
-  // Best peak's shift in columns.
-  IccPeak match(const cv::Mat& grey) {
-    norm.apply(grey, scratch);
-    icc.setMeasurement(scratch);
-    icc.correlate(reference, lambda);
-    std::array<IccPeak, 8> peaks{};
-    const auto n = vigil::dsp::findPeaks(lambda, -1.0f, peaks);
-    EXPECT_GT(n, 0u);
-    return icc.refinePeak(peaks[0]);
-  }
-  PatchNormaliser norm;
-  Correlator icc;
-  ReferenceSpectrum reference;
-  std::vector<float> lambda;
-  cv::Mat scratch;
-};
+// Best refined peak of `live` against the matcher's reference.
+IccPeak bestPeak(vigil::dsp::PanoramaMatcher& m, const cv::Mat& live) {
+  std::array<IccPeak, 8> peaks{};
+  const auto n = m.match(live, peaks, -1.0f);
+  EXPECT_GT(n, 0u);
+  return peaks[0];
+}
 
 TEST(Icc, RollByKGivesShiftK) {
   cv::Mat img(64, 360, CV_8UC1);
   cv::randu(img, 0, 256);
   cv::GaussianBlur(img, img, cv::Size(5, 5), 1.2);
-  Matcher m(360, 64, {360.0, 0.0});
+  vigil::dsp::PanoramaMatcher m(360, 64, {360.0, 0.0});
   m.setReference(img);
   for (int k : {0, 1, 5, 37, 90, 179, 180, 181, 300, 359}) {
-    const IccPeak p = m.match(roll(img, k));
+    const IccPeak p = bestPeak(m, roll(img, k));
     EXPECT_NEAR(p.shift_columns, vigil::dsp::wrapShift(k, 360), 0.01) << "k=" << k;
     EXPECT_GT(p.score, 0.97) << "identical content must correlate ~1";
   }
@@ -111,11 +93,11 @@ TEST(Icc, FrontalMaskStillRecoversShiftAndScoresOne) {
   cv::Mat img(64, 360, CV_8UC1);
   cv::randu(img, 0, 256);
   cv::GaussianBlur(img, img, cv::Size(5, 5), 1.2);
-  Matcher m(360, 64, IccMasks{});  // frontal 180 deg, operator strip 40 deg
+  vigil::dsp::PanoramaMatcher m(360, 64, IccMasks{});  // frontal 180 deg, operator strip 40 deg
   m.setReference(img);
-  EXPECT_EQ(m.icc.keptColumns(), 181);
+  EXPECT_EQ(m.correlator().keptColumns(), 181);
   for (int k : {-30, -5, 0, 3, 20, 45}) {
-    const IccPeak p = m.match(roll(img, k));
+    const IccPeak p = bestPeak(m, roll(img, k));
     EXPECT_NEAR(p.shift_columns, k, 0.01) << "k=" << k;
     EXPECT_GT(p.score, 0.95);
   }
@@ -126,9 +108,9 @@ TEST(Icc, UnrelatedImagesScoreLow) {
   cv::Mat b(64, 360, CV_8UC1);
   cv::randu(a, 0, 256);
   cv::randu(b, 0, 256);
-  Matcher m(360, 64, {360.0, 0.0});
+  vigil::dsp::PanoramaMatcher m(360, 64, {360.0, 0.0});
   m.setReference(a);
-  EXPECT_LT(m.match(b).score, 0.1);
+  EXPECT_LT(bestPeak(m, b).score, 0.1);
 }
 
 TEST(FindPeaks, CircularMaximaSortedAndRefined) {
@@ -175,11 +157,11 @@ TEST_P(RealPanoramas, EveryCircularShiftWithNoise) {
   cv::resize(band, pano, cv::Size(512, 96), 0, 0, cv::INTER_AREA);
 
   std::mt19937 rng(7);
-  Matcher m(pano.cols, pano.rows, {360.0, 0.0});
+  vigil::dsp::PanoramaMatcher m(pano.cols, pano.rows, {360.0, 0.0});
   m.setReference(addSensorNoise(pano, rng, 2.0));
   std::vector<double> errors;
   for (int k = 0; k < pano.cols; ++k) {
-    const IccPeak p = m.match(addSensorNoise(roll(pano, k), rng, 2.0));
+    const IccPeak p = bestPeak(m, addSensorNoise(roll(pano, k), rng, 2.0));
     errors.push_back(std::abs(vigil::dsp::wrapShift(p.shift_columns - k, pano.cols)));
   }
   std::sort(errors.begin(), errors.end());
@@ -192,7 +174,7 @@ TEST_P(RealPanoramas, EveryCircularShiftWithNoise) {
 
   std::vector<double> frac_errors;
   for (double s : {0.1, 0.25, 0.5, 0.75, 3.3, 17.5, 100.9, 255.25, -40.6}) {
-    const IccPeak p = m.match(addSensorNoise(fractionalRoll(pano, s), rng, 2.0));
+    const IccPeak p = bestPeak(m, addSensorNoise(fractionalRoll(pano, s), rng, 2.0));
     const double e = std::abs(vigil::dsp::wrapShift(p.shift_columns - s, pano.cols));
     frac_errors.push_back(e);
     EXPECT_LE(e, 0.1) << "fractional shift " << s;

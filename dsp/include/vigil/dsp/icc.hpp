@@ -80,8 +80,10 @@ class Correlator {
   void setMeasurement(const cv::Mat& normalised);
 
   // lambda[s], s = 0..width-1, for the measurement set last. lambda.size()
-  // must be width().
-  void correlate(const ReferenceSpectrum& reference, std::span<float> lambda);
+  // must be width(). If `spectrum` is given (bins() values) the correlation's
+  // spectrum is copied there too, for refinePeak() later.
+  void correlate(const ReferenceSpectrum& reference, std::span<float> lambda,
+                 std::span<std::complex<float>> spectrum = {});
 
   // Refines a peak found by findPeaks() on the lambda of the LAST correlate()
   // call to the maximum of the band-limited correlation: lambda is a
@@ -89,7 +91,9 @@ class Correlator {
   // Newton steps on its derivative find the true sub-column maximum, where the
   // three-point parabola is biased by up to ~0.1 column on sharp peaks.
   // A few microseconds per peak; does not allocate.
-  IccPeak refinePeak(const IccPeak& coarse) const;
+  IccPeak refinePeak(const IccPeak& coarse) const { return refinePeak(coarse, last_spectrum_); }
+  // The same on a correlation spectrum saved by correlate().
+  IccPeak refinePeak(const IccPeak& coarse, std::span<const std::complex<float>> spectrum) const;
 
   // Number of measurement columns that take part (after the masks).
   int keptColumns() const { return kept_columns_; }
@@ -107,6 +111,7 @@ class Correlator {
   ReferenceSpectrum measurement_;        // not conjugated
   std::vector<float> acc_re_;
   std::vector<float> acc_im_;
+  std::vector<std::complex<float>> last_spectrum_;  // bins, of the last correlate()
 };
 
 // All circular local maxima of lambda strictly above `floor`, refined by a

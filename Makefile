@@ -1,0 +1,53 @@
+# Vigil: the two commands (see README.md).
+#   make demo   install what is missing, build, run the main job
+#   make test   install what is missing, build, run all tests
+#   make bench  run the benchmarks, JSON into build/bench/
+.PHONY: all deps demo test test-dev test-release bench release dev format tidy clean
+
+JOBS ?= $(shell nproc)
+CTEST_ARGS ?= --output-on-failure -j$(JOBS)
+
+all: release
+
+deps:
+	@scripts/install-deps
+
+build/release/build.ninja: CMakeLists.txt CMakePresets.json | deps
+	cmake --preset release
+
+build/dev/build.ninja: CMakeLists.txt CMakePresets.json | deps
+	cmake --preset dev
+
+release: deps build/release/build.ninja
+	cmake --build --preset release -j$(JOBS)
+
+dev: deps build/dev/build.ninja
+	cmake --build --preset dev -j$(JOBS)
+
+demo: release
+	build/release/app/vigil demo --out build/demo
+
+# Every test twice: under AddressSanitizer + UndefinedBehaviorSanitizer
+# (debug) and optimised as shipped (release).
+test: test-dev test-release
+
+test-dev: dev
+	ctest --test-dir build/dev $(CTEST_ARGS)
+
+test-release: release
+	ctest --test-dir build/release $(CTEST_ARGS)
+
+bench: release
+	@mkdir -p build/bench
+	build/release/tests/bench/bench_navigation --benchmark_repetitions=5 \
+	  --benchmark_report_aggregates_only=true \
+	  --benchmark_out=build/bench/navigation.json --benchmark_out_format=json
+
+format:
+	git ls-files '*.cpp' '*.hpp' | xargs clang-format -i
+
+tidy: dev
+	git ls-files 'dsp/*.cpp' 'rtos_shim/*.cpp' 'drivers/*.cpp' 'app/*.cpp' | xargs clang-tidy -p build/dev --quiet
+
+clean:
+	rm -rf build

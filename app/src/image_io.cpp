@@ -1,0 +1,36 @@
+#include "vigil/app/image_io.hpp"
+
+#include <system_error>
+
+#include <opencv2/imgcodecs.hpp>
+
+namespace vigil::app {
+
+Expected<cv::Mat> readImage(const std::filesystem::path& path, int imread_flags) {
+  std::error_code ec;
+  if (path.empty()) return makeError("no image file given");
+  if (!std::filesystem::exists(path, ec)) return makeError("no such file: " + path.string());
+  if (std::filesystem::is_directory(path, ec)) return makeError("is a folder, not an image: " + path.string());
+  cv::Mat image;
+  try {
+    image = cv::imread(path.string(), imread_flags);
+  } catch (const cv::Exception& e) {
+    return makeError("cannot decode image " + path.string() + ": " + e.what());
+  }
+  if (image.empty()) return makeError("cannot read image (unreadable, empty or not an image): " + path.string());
+  return image;
+}
+
+Expected<void> writeImage(const std::filesystem::path& path, const cv::Mat& image) {
+  if (image.empty()) return makeError("nothing to write to " + path.string());
+  try {
+    if (!cv::imwrite(path.string(), image)) return makeError("cannot write image " + path.string());
+  } catch (const cv::Exception& e) {
+    return makeError("cannot write image " + path.string() + ": " + e.what());
+  }
+  return {};
+}
+
+std::string sizeText(const cv::Mat& image) { return std::to_string(image.cols) + "x" + std::to_string(image.rows); }
+
+}  // namespace vigil::app
