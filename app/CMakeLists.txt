@@ -6,9 +6,10 @@ list(REMOVE_ITEM VIGIL_APP_SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/src/main.cpp)
 add_library(vigil_app STATIC ${VIGIL_APP_SOURCES})
 add_library(vigil::app ALIAS vigil_app)
 target_include_directories(vigil_app PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+find_package(ZLIB REQUIRED)  # crc32 for the route file's per-record checksums
 target_link_libraries(vigil_app PUBLIC vigil_dsp vigil_drivers vigil_rtos_shim
                       tomlplusplus::tomlplusplus CLI11::CLI11 spdlog::spdlog
-                      nlohmann_json::nlohmann_json opencv_imgcodecs)
+                      nlohmann_json::nlohmann_json opencv_imgcodecs ZLIB::ZLIB)
 target_compile_definitions(vigil_app PUBLIC VIGIL_VERSION="${PROJECT_VERSION}")
 vigil_target_warnings(vigil_app)
 
