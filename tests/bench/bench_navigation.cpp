@@ -32,6 +32,7 @@
 #include "vigil/dsp/navigator.hpp"
 #include "vigil/dsp/orientation_kalman.hpp"
 #include "vigil/dsp/patch_normalise.hpp"
+#include "vigil/dsp/remap.hpp"
 #include "vigil/dsp/route_model.hpp"
 #include "vigil/dsp/steering.hpp"
 #include "vigil/dsp/unwarp.hpp"
@@ -254,7 +255,17 @@ void BM_NavigationStepBaselineOpenCV(benchmark::State& bench) {
 }
 
 // Stage by stage, for docs/performance.md.
-void BM_StageUnwarpColour(benchmark::State& bench) {
+void BM_StageUnwarpLumaTable(benchmark::State& bench) {
+  World world(static_cast<int>(bench.range(0)), static_cast<int>(bench.range(1)));
+  BilinearRemap table(world.unwarper.mapX(), world.unwarper.mapY(), world.raw.size(), 3);
+  cv::Mat grey;
+  for (auto _ : bench) {
+    table.applyLuma(world.raw, grey);
+    benchmark::DoNotOptimize(grey.data);
+  }
+}
+
+void BM_StageUnwarpCvRemapColourThenGrey(benchmark::State& bench) {
   World world(static_cast<int>(bench.range(0)), static_cast<int>(bench.range(1)));
   cv::Mat pano;
   world.unwarper.unwarp(world.raw, pano);
@@ -301,11 +312,27 @@ void BM_StageIcc11(benchmark::State& bench) {
   }
 }
 
+void BM_StageIccMeasurementOnly(benchmark::State& bench) {
+  World world(static_cast<int>(bench.range(0)), static_cast<int>(bench.range(1)));
+  const int w = world.unwarper.spec().width;
+  const int h = world.unwarper.spec().height;
+  PatchNormaliser norm(w, h);
+  Correlator icc(w, h);
+  cv::Mat n;
+  norm.apply(world.reference_panoramas[3], n);
+  for (auto _ : bench) {
+    icc.setMeasurement(n);
+    benchmark::ClobberMemory();
+  }
+}
+
 }  // namespace
 
+BENCHMARK(BM_StageIccMeasurementOnly)->Args({360, 64})->Args({720, 128})->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_NavigationStep)->Args({360, 64})->Args({720, 128})->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_NavigationStepBaselineOpenCV)->Args({360, 64})->Args({720, 128})->Unit(benchmark::kMicrosecond);
-BENCHMARK(BM_StageUnwarpColour)->Args({360, 64})->Args({720, 128})->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_StageUnwarpLumaTable)->Args({360, 64})->Args({720, 128})->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_StageUnwarpCvRemapColourThenGrey)->Args({360, 64})->Args({720, 128})->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_StagePatchNormalise)->Args({360, 64})->Args({720, 128})->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_StageIcc11)->Args({360, 64})->Args({720, 128})->Unit(benchmark::kMicrosecond);
 

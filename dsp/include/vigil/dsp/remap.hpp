@@ -38,12 +38,22 @@ class BilinearRemap {
 
  private:
   void checkSource(const cv::Mat& src) const;
+  void buildLumaTable(const cv::Mat& map_x, const cv::Mat& map_y);
   cv::Size output_size_;
   cv::Size source_size_;
   int channels_ = 0;
   std::size_t source_step_ = 0;            // bytes per source row the table was built for
   std::vector<std::int32_t> offsets_;      // per output pixel; -1 = outside the source
   std::vector<std::uint16_t> fractions_;   // fx | fy << 8, each in [0, 128]
+  // The fused luma table: per output pixel the weights of the 16 bytes at
+  // [offset, offset + 8) and [offset + step, offset + step + 8), luma folded
+  // in (2^15 = 1), so that one output is a 16-element int16 dot product
+  // (pmaddwd / vmlal). Pixels outside the source read offset 0 with zero
+  // weights; the few whose 8-byte windows would run past the frame's end are
+  // listed in luma_tail_ and done tap by tap.
+  std::vector<std::int32_t> luma_offsets_;
+  std::vector<std::int16_t> luma_weights_;  // 16 per output pixel
+  std::vector<std::uint32_t> luma_tail_;
 };
 
 }  // namespace vigil::dsp
