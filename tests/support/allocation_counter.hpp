@@ -55,6 +55,8 @@ inline const bool g_hooks_installed = [] {
 #else
 #include <cerrno>
 #include <cstdlib>
+// glibc declares the malloc family noexcept (__THROW) in C++; the
+// definitions must match.
 
 extern "C" {
 void* __libc_malloc(std::size_t size);             // NOLINT(bugprone-reserved-identifier)
@@ -63,28 +65,28 @@ void* __libc_realloc(void* ptr, std::size_t size); // NOLINT(bugprone-reserved-i
 void* __libc_memalign(std::size_t alignment, std::size_t size);  // NOLINT(bugprone-reserved-identifier)
 void __libc_free(void* ptr);                       // NOLINT(bugprone-reserved-identifier)
 
-void* malloc(std::size_t size) {
+void* malloc(std::size_t size) noexcept {
   vigil::test::noteAllocation();
   return __libc_malloc(size);
 }
-void* calloc(std::size_t n, std::size_t size) {
+void* calloc(std::size_t n, std::size_t size) noexcept {
   vigil::test::noteAllocation();
   return __libc_calloc(n, size);
 }
-void* realloc(void* ptr, std::size_t size) {
+void* realloc(void* ptr, std::size_t size) noexcept {
   vigil::test::noteAllocation();
   return __libc_realloc(ptr, size);
 }
-void free(void* ptr) { __libc_free(ptr); }
-void* memalign(std::size_t alignment, std::size_t size) {
+void free(void* ptr) noexcept { __libc_free(ptr); }
+void* memalign(std::size_t alignment, std::size_t size) noexcept {
   vigil::test::noteAllocation();
   return __libc_memalign(alignment, size);
 }
-void* aligned_alloc(std::size_t alignment, std::size_t size) {
+void* aligned_alloc(std::size_t alignment, std::size_t size) noexcept {
   vigil::test::noteAllocation();
   return __libc_memalign(alignment, size);
 }
-int posix_memalign(void** out, std::size_t alignment, std::size_t size) {
+int posix_memalign(void** out, std::size_t alignment, std::size_t size) noexcept {
   vigil::test::noteAllocation();
   void* p = __libc_memalign(alignment, size);
   if (p == nullptr) return ENOMEM;

@@ -9,42 +9,16 @@
 #include <cstdio>
 #include <cstdlib>
 #include <limits>
-#include <new>
 #include <numbers>
 #include <random>
 #include <string>
 #include <vector>
 
+#include "allocation_counter.hpp"
 #include "vigil/dsp/markov_localiser.hpp"
 #include "vigil/dsp/orientation_kalman.hpp"
 #include "vigil/dsp/route_model.hpp"
 #include "vigil/dsp/steering.hpp"
-
-// Counts heap allocations so that a test can prove the per-frame methods
-// make none (docs/architecture.md: allocate at start-up only).
-namespace {
-std::size_t g_allocations = 0;
-}  // namespace
-void* operator new(std::size_t n) {
-  ++g_allocations;
-  if (void* p = std::malloc(n == 0 ? 1 : n)) return p;
-  throw std::bad_alloc();
-}
-void* operator new[](std::size_t n) {
-  return operator new(n);
-}
-void operator delete(void* p) noexcept {
-  std::free(p);
-}
-void operator delete[](void* p) noexcept {
-  std::free(p);
-}
-void operator delete(void* p, std::size_t) noexcept {
-  std::free(p);
-}
-void operator delete[](void* p, std::size_t) noexcept {
-  std::free(p);
-}
 
 using vigil::dsp::IccPeak;
 using vigil::dsp::MarkovLocaliser;
@@ -437,12 +411,12 @@ TEST(PerFrame, FiltersAndSteeringDoNotAllocate) {
   double truth = 0.0;
   double last_d = 0.0;
   {
-    const std::size_t probe = g_allocations;
+    const vigil::test::AllocationScope probe;
     const std::vector<int> v(10, 1);  // the counter does see allocations
-    EXPECT_GT(g_allocations, probe + v.size() - v.size());
+    EXPECT_GT(probe.count(), v.size() - v.size());
   }
-  const std::size_t before = g_allocations;
   double sink = 0.0;
+  const vigil::test::AllocationScope scope;
   for (int frame = 0; frame < 300; ++frame) {
     truth += 0.0167;
     loc.predict(0.0167);
@@ -467,7 +441,7 @@ TEST(PerFrame, FiltersAndSteeringDoNotAllocate) {
     const auto cmd = steer.compute(route, e.distance_m, kf.theta_rad());
     sink += cmd.angular_radps + e.peak_ratio;
   }
-  EXPECT_EQ(g_allocations - before, 0u);
+  EXPECT_EQ(scope.count(), 0u);
   EXPECT_NEAR(loc.estimate().distance_m, truth, 0.1);
   EXPECT_FALSE(std::isnan(sink));
 }
