@@ -78,37 +78,50 @@ Correlator::Correlator(int width, int height, IccMasks masks)
   acc_re_.assign(idx(fft_.bins()), 0.0f);
   acc_im_.assign(idx(fft_.bins()), 0.0f);
   last_spectrum_.assign(idx(fft_.bins()), {0.0f, 0.0f});
+  if (width % 2 == 0 && width >= 4) {
+    batch_fft_.emplace(width);
+    masked_.assign(idx(width) * idx(height), 0.0f);
+  }
+}
+
+void Correlator::forwardRows(const cv::Mat& normalised, const std::vector<float>& mask, ReferenceSpectrum& out,
+                             bool conjugate) {
+  if (batch_fft_) {
+    for (int r = 0; r < height_; ++r) {
+      const float* in = normalised.ptr<float>(r);
+      float* row = masked_.data() + idx(r) * idx(width_);
+      for (int c = 0; c < width_; ++c) row[c] = in[c] * mask[idx(c)];
+    }
+    batch_fft_->forward(masked_.data(), idx(width_), height_, out.re(0), out.im(0), idx(bins()));
+    if (conjugate) {
+      float* im = out.im(0);
+      for (std::size_t i = 0; i < idx(height_) * idx(bins()); ++i) im[i] = -im[i];
+    }
+    return;
+  }
+  for (int r = 0; r < height_; ++r) {
+    const float* in = normalised.ptr<float>(r);
+    for (int c = 0; c < width_; ++c) row_buffer_[idx(c)] = in[c] * mask[idx(c)];
+    fft_.forward(row_buffer_.data(), spectrum_buffer_.data());
+    float* re = out.re(r);
+    float* im = out.im(r);
+    const float sign = conjugate ? -1.0f : 1.0f;
+    for (int f = 0; f < bins(); ++f) {
+      re[f] = spectrum_buffer_[idx(f)].real();
+      im[f] = sign * spectrum_buffer_[idx(f)].imag();
+    }
+  }
 }
 
 void Correlator::computeReferenceSpectrum(const cv::Mat& normalised, ReferenceSpectrum& out) {
   CV_Assert(normalised.type() == CV_32FC1 && normalised.cols == width_ && normalised.rows == height_);
   if (out.height() != height_ || out.bins() != bins()) out.resize(height_, bins());
-  for (int r = 0; r < height_; ++r) {
-    const float* in = normalised.ptr<float>(r);
-    for (int c = 0; c < width_; ++c) row_buffer_[idx(c)] = in[c] * reference_mask_[idx(c)];
-    fft_.forward(row_buffer_.data(), spectrum_buffer_.data());
-    float* re = out.re(r);
-    float* im = out.im(r);
-    for (int f = 0; f < bins(); ++f) {
-      re[f] = spectrum_buffer_[idx(f)].real();
-      im[f] = -spectrum_buffer_[idx(f)].imag();  // stored conjugated
-    }
-  }
+  forwardRows(normalised, reference_mask_, out, /*conjugate=*/true);
 }
 
 void Correlator::setMeasurement(const cv::Mat& normalised) {
   CV_Assert(normalised.type() == CV_32FC1 && normalised.cols == width_ && normalised.rows == height_);
-  for (int r = 0; r < height_; ++r) {
-    const float* in = normalised.ptr<float>(r);
-    for (int c = 0; c < width_; ++c) row_buffer_[idx(c)] = in[c] * measurement_mask_[idx(c)];
-    fft_.forward(row_buffer_.data(), spectrum_buffer_.data());
-    float* re = measurement_.re(r);
-    float* im = measurement_.im(r);
-    for (int f = 0; f < bins(); ++f) {
-      re[f] = spectrum_buffer_[idx(f)].real();
-      im[f] = spectrum_buffer_[idx(f)].imag();
-    }
-  }
+  forwardRows(normalised, measurement_mask_, measurement_, /*conjugate=*/false);
 }
 
 void Correlator::correlate(const ReferenceSpectrum& reference, std::span<float> lambda,
@@ -156,19 +169,22 @@ IccPeak Correlator::refinePeak(const IccPeak& coarse, std::span<const std::compl
       rot *= step;
     }
   };
+  // Newton on lambda'(x) = 0 from the coarse (parabola) peak; it is within a
+  // fraction of a column, so two or three steps reach 1e-3 column.
   double x = coarse.shift_columns;
   double value = 0.0;
   double d1 = 0.0;
   double d2 = 0.0;
-  for (int iteration = 0; iteration < 5; ++iteration) {
+  bool converged = false;
+  for (int iteration = 0; iteration < 4 && !converged; ++iteration) {
     evaluate(x, value, d1, d2);
-    if (!(d2 < 0.0)) break;  // not at a maximum: keep what we have
-    const double stepx = std::clamp(-d1 / d2, -0.5, 0.5);
-    x += stepx;
-    if (std::abs(stepx) < 1e-4) break;
+    if (!(d2 < 0.0)) return coarse;  // not at a maximum: keep the parabola's answer
+    const double newton = std::clamp(-d1 / d2, -0.5, 0.5);
+    converged = std::abs(newton) < 1e-3;
+    if (!converged) x += newton;
   }
   if (std::abs(x - coarse.shift_columns) > 1.0) return coarse;  // ran off: keep the coarse peak
-  evaluate(x, value, d1, d2);
+  if (!converged) evaluate(x, value, d1, d2);
   return IccPeak{wrapShift(x, w), value * scale};
 }
 

@@ -89,6 +89,23 @@ TEST(Icc, RollByKGivesShiftK) {
   }
 }
 
+// Even widths take the batched row FFT, odd ones the row-by-row path: both
+// must give the same contract.
+TEST(Icc, OddAndEvenWidthsAgree) {
+  for (int w : {359, 360, 361, 98, 7 * 11 * 2}) {
+    cv::Mat img(24, w, CV_8UC1);
+    cv::randu(img, 0, 256);
+    cv::GaussianBlur(img, img, cv::Size(5, 5), 1.2);
+    vigil::dsp::PanoramaMatcher m(w, 24, {360.0, 0.0});
+    m.setReference(img);
+    for (int k : {0, 1, 13, -w / 3}) {
+      const IccPeak p = bestPeak(m, roll(img, k));
+      EXPECT_NEAR(p.shift_columns, vigil::dsp::wrapShift(k, w), 0.01) << "w=" << w << " k=" << k;
+      EXPECT_GT(p.score, 0.9) << "w=" << w;
+    }
+  }
+}
+
 TEST(Icc, FrontalMaskStillRecoversShiftAndScoresOne) {
   cv::Mat img(64, 360, CV_8UC1);
   cv::randu(img, 0, 256);

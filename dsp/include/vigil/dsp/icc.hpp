@@ -11,11 +11,13 @@
 // scores ~1: a correlation coefficient in [-1, 1].
 #include <complex>
 #include <cstddef>
+#include <optional>
 #include <span>
 #include <vector>
 
 #include <opencv2/core.hpp>
 
+#include "vigil/dsp/batch_fft.hpp"
 #include "vigil/dsp/fft.hpp"
 
 namespace vigil::dsp {
@@ -99,14 +101,22 @@ class Correlator {
   int keptColumns() const { return kept_columns_; }
 
  private:
+  // Row spectra of normalised * mask into out (conjugated for references).
+  void forwardRows(const cv::Mat& normalised, const std::vector<float>& mask, ReferenceSpectrum& out,
+                   bool conjugate);
   int width_;
   int height_;
   IccMasks masks_;
-  RealFft fft_;
+  RealFft fft_;  // inverse, and forward rows for odd widths
+  // Forward row FFTs of a whole image at once (rows as SIMD lanes; even
+  // widths): the dominant per-frame cost, ~3x faster than row by row
+  // (tests/bench/bench_fft.cpp).
+  std::optional<BatchRealFft> batch_fft_;
   int kept_columns_ = 0;
   std::vector<float> measurement_mask_;  // width, 1 = kept, 0 = masked
   std::vector<float> reference_mask_;    // width
   std::vector<float> row_buffer_;        // width
+  std::vector<float> masked_;            // height x width, the masked image for batch_fft_
   std::vector<std::complex<float>> spectrum_buffer_;  // bins
   ReferenceSpectrum measurement_;        // not conjugated
   std::vector<float> acc_re_;
