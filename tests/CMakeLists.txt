@@ -10,6 +10,7 @@ target_include_directories(vigil_test_support INTERFACE ${CMAKE_CURRENT_SOURCE_D
 target_compile_definitions(vigil_test_support INTERFACE
   VIGIL_SHARED_DATA_DEFAULT="${VIGIL_SHARED_DATA_DEFAULT}"
   VIGIL_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+  VIGIL_TEST_SCRATCH="${CMAKE_CURRENT_BINARY_DIR}/scratch"
   VIGIL_BINARY="$<TARGET_FILE:vigil>")
 
 # One executable per area: tests/unit/test_<area>.cpp.

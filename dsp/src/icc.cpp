@@ -188,6 +188,25 @@ IccPeak Correlator::refinePeak(const IccPeak& coarse, std::span<const std::compl
   return IccPeak{wrapShift(x, w), value * scale};
 }
 
+const IccPeak* peakAgreeingWith(std::span<const IccPeak> peaks, double theta_rad, double degrees_per_column,
+                                double tolerance_rad, double max_distance_rad) {
+  const IccPeak* strongest_near = nullptr;
+  const IccPeak* nearest = nullptr;
+  double nearest_distance = 0.0;
+  for (const IccPeak& peak : peaks) {
+    const double theta = -peak.shift_columns * degrees_per_column * std::numbers::pi / 180.0;
+    const double distance = std::abs(std::remainder(theta - theta_rad, 2.0 * std::numbers::pi));
+    if (distance > max_distance_rad) continue;
+    if (distance <= tolerance_rad && (strongest_near == nullptr || peak.score > strongest_near->score))
+      strongest_near = &peak;
+    if (nearest == nullptr || distance < nearest_distance) {
+      nearest = &peak;
+      nearest_distance = distance;
+    }
+  }
+  return strongest_near != nullptr ? strongest_near : nearest;
+}
+
 double wrapShift(double shift_columns, int width) {
   const double w = static_cast<double>(width);
   double s = std::fmod(shift_columns, w);

@@ -79,20 +79,26 @@ int Navigator::findSlot(int reference_index) const {
 }
 
 std::size_t Navigator::refinedPeaksNear(int slot, double centre_rad, std::span<IccPeak> out) const {
-  if (slot < 0) return 0;
+  if (slot < 0 || out.empty()) return 0;
   const Slot& s = slots_[idx(slot)];
   const std::span<const std::complex<float>> spectrum(spectra_.data() + idx(slot) * idx(correlator_.bins()),
                                                       idx(correlator_.bins()));
-  std::size_t n = 0;
-  for (std::size_t i = 0; i < s.peak_count && n < out.size(); ++i) {
-    const double theta = -s.peaks[i].shift_columns * degrees_per_column_ * kRadPerDeg;
-    // Only peaks the Kalman filter may select need the (costlier) refinement.
-    if (kalman_.initialised() && std::abs(std::remainder(theta - centre_rad, 2.0 * std::numbers::pi)) >
-                                     params_.kalman.search_half_width_rad + 2.0 * degrees_per_column_ * kRadPerDeg)
-      continue;
-    out[n++] = correlator_.refinePeak(s.peaks[i], spectrum);
+  if (!kalman_.initialised()) {
+    // (Re-)initialisation looks at all peaks: refine them all (rare).
+    std::size_t n = 0;
+    for (; n < s.peak_count && n < out.size(); ++n) out[n] = correlator_.refinePeak(s.peaks[n], spectrum);
+    return n;
   }
-  return n;
+  // Tracking: the filter takes the peak agreeing with its prediction
+  // (paper §3.5; the same rule as the Markov filter's); only that one needs
+  // the (costlier) refinement.
+  const IccPeak* chosen =
+      peakAgreeingWith(std::span<const IccPeak>(s.peaks.data(), s.peak_count), centre_rad, degrees_per_column_,
+                       params_.markov.orientation_tolerance_rad,
+                       params_.kalman.search_half_width_rad + 2.0 * degrees_per_column_ * kRadPerDeg);
+  if (chosen == nullptr) return 0;
+  out[0] = correlator_.refinePeak(*chosen, spectrum);
+  return 1;
 }
 
 const NavigationState& Navigator::stepPanorama(const cv::Mat& grey_panorama, const OdometryDelta& odometry,
@@ -111,6 +117,14 @@ const NavigationState& Navigator::stepPanorama(const cv::Mat& grey_panorama, con
 
   // ICC against the reference window around the predicted position.
   const ReferenceWindow window = markov_.referenceWindow();
+  // Each reference's peaks give the orientation relative to THAT reference;
+  // the paper's "peak closest to the current theta_delta" (§3.4) compares them
+  // with theta_delta relative to the route at the estimate, so shift them by
+  // the taught heading difference. Without this, in a turn (references 5 deg
+  // apart, 11 of them) the references ahead never match and the estimate
+  // stalls at the start of the turn (seen in the closed-loop demo).
+  const double heading_at_prior = route_->headingAt(d_before + odometry.distance_m);
+  const double columns_per_rad = 180.0 / (std::numbers::pi * degrees_per_column_);
   slot_count_ = 0;
   double best_score = -1.0;
   for (int r = window.first; r <= window.last && slot_count_ < kMaxReferences; ++r) {
@@ -123,7 +137,15 @@ const NavigationState& Navigator::stepPanorama(const cv::Mat& grey_panorama, con
                           std::span(spectra_.data() + idx(s) * idx(correlator_.bins()), idx(correlator_.bins())));
     slot.peak_count = findPeaks(lambda_, params_.peak_floor, slot.peaks);
     if (slot.peak_count > 0) best_score = std::max(best_score, slot.peaks[0].score);
-    observations_[idx(s)] = ReferenceObservation{r, std::span<const IccPeak>(slot.peaks.data(), slot.peak_count)};
+    const double heading_offset_rad =
+        std::remainder(route_->referenceHeading(r) - heading_at_prior, 2.0 * std::numbers::pi);
+    for (std::size_t k = 0; k < slot.peak_count; ++k) {
+      slot.peaks_at_estimate[k] = slot.peaks[k];
+      slot.peaks_at_estimate[k].shift_columns =
+          wrapShift(slot.peaks[k].shift_columns - heading_offset_rad * columns_per_rad, width_);
+    }
+    observations_[idx(s)] =
+        ReferenceObservation{r, std::span<const IccPeak>(slot.peaks_at_estimate.data(), slot.peak_count)};
   }
 
   const bool observed =
@@ -141,7 +163,11 @@ const NavigationState& Navigator::stepPanorama(const cv::Mat& grey_panorama, con
       kalman_.update(std::span<const IccPeak>(behind.data(), n_behind), std::span<const IccPeak>(front.data(), n_front),
                      estimate.bracket.fraction);
 
-  const bool end_of_route = estimate.distance_m >= route_->end_m() - params_.end_of_route_margin_m;
+  // The filter piles the mass that predicts past the last state onto it, and
+  // the estimate (a mean within +-0.5 m) then sits a few cm short of it: the
+  // histogram's peak reaching the end counts too.
+  const bool end_of_route = estimate.distance_m >= route_->end_m() - params_.end_of_route_margin_m ||
+                            estimate.peak_distance_m >= markov_.lastStateDistance_m() - 1e-9;
   SteeringCommand command{};
   if (!end_of_route && kalman_.initialised())
     command = steering_.compute(*route_, estimate.distance_m, kalman_.theta_rad());

@@ -1,6 +1,8 @@
 #pragma once
 // Locating the optional real test data in ../shared/data.
 #include <cstdlib>
+#include <unistd.h>
+
 #include <filesystem>
 #include <optional>
 #include <string>
@@ -31,9 +33,11 @@ inline std::optional<std::filesystem::path> sharedData(const std::string& sub) {
 
 // A fresh scratch folder for one test.
 inline std::filesystem::path scratchDir(const std::string& name) {
+  // Per build tree and per process: the dev and release trees run the same
+  // tests at once, and ctest -j runs tests of one executable in parallel.
   const char* env = std::getenv("VIGIL_TEST_TMP");
-  std::filesystem::path base = env != nullptr ? env : std::filesystem::temp_directory_path();
-  auto p = base / name;
+  const std::filesystem::path base = env != nullptr ? std::filesystem::path(env) : std::filesystem::path(VIGIL_TEST_SCRATCH);
+  auto p = base / (std::to_string(::getpid()) + "-" + name);
   std::filesystem::remove_all(p);
   std::filesystem::create_directories(p);
   return p;

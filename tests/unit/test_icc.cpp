@@ -204,3 +204,37 @@ TEST_P(RealPanoramas, EveryCircularShiftWithNoise) {
 INSTANTIATE_TEST_SUITE_P(Shared, RealPanoramas, ::testing::Values("interior_srgb8.png", "studio_srgb8.png"));
 
 }  // namespace
+
+namespace {
+
+constexpr double kDegree = std::numbers::pi / 180.0;
+
+// theta = -shift (1 deg per column here).
+TEST(PeakAgreeingWith, StrongestWithinToleranceElseNearest) {
+  // The closed-loop case: estimate +2.5 deg, the true peak at theta -2.5 deg
+  // (0.72), a clutter maximum nearer, at +3 deg (0.06).
+  const std::array<IccPeak, 3> turn{IccPeak{2.5, 0.72}, IccPeak{-3.0, 0.06}, IccPeak{-60.0, 0.3}};
+  const IccPeak* p = vigil::dsp::peakAgreeingWith(turn, 2.5 * kDegree, 1.0, 15.0 * kDegree, 1e9);
+  ASSERT_NE(p, nullptr);
+  EXPECT_DOUBLE_EQ(p->score, 0.72);
+  // A strong peak outside the tolerance does not beat a weak one inside it
+  // (the corridor's along-route mismatch near 180 deg, paper §3.5).
+  const std::array<IccPeak, 2> corridor{IccPeak{-3.0, 0.15}, IccPeak{178.0, 0.9}};
+  p = vigil::dsp::peakAgreeingWith(corridor, 2.0 * kDegree, 1.0, 15.0 * kDegree, 1e9);
+  ASSERT_NE(p, nullptr);
+  EXPECT_DOUBLE_EQ(p->score, 0.15);
+  // None within the tolerance: the nearest, if within the search limit.
+  const std::array<IccPeak, 2> far{IccPeak{-40.0, 0.2}, IccPeak{100.0, 0.8}};
+  p = vigil::dsp::peakAgreeingWith(far, 0.0, 1.0, 15.0 * kDegree, 1e9);
+  ASSERT_NE(p, nullptr);
+  EXPECT_DOUBLE_EQ(p->score, 0.2);
+  EXPECT_EQ(vigil::dsp::peakAgreeingWith(far, 0.0, 1.0, 15.0 * kDegree, 30.0 * kDegree), nullptr);
+  EXPECT_EQ(vigil::dsp::peakAgreeingWith(std::span<const IccPeak>(), 0.0, 1.0, 15.0 * kDegree, 1e9), nullptr);
+  // Azimuth wraps: +179 and -179 deg are 2 deg apart.
+  const std::array<IccPeak, 2> wrap{IccPeak{179.0, 0.4}, IccPeak{90.0, 0.5}};
+  p = vigil::dsp::peakAgreeingWith(wrap, 179.0 * kDegree, 1.0, 15.0 * kDegree, 1e9);
+  ASSERT_NE(p, nullptr);
+  EXPECT_DOUBLE_EQ(p->score, 0.4);
+}
+
+}  // namespace

@@ -130,6 +130,17 @@ class Correlator {
 // many were written. Does not allocate.
 std::size_t findPeaks(std::span<const float> lambda, float floor, std::span<IccPeak> out);
 
+// The peak that agrees with an orientation estimate theta_rad (paper §3.4
+// and §3.5: "the local maximum closest to theta_delta"; theta = -shift *
+// degrees_per_column): of the peaks within +-tolerance_rad of it the
+// strongest, and only when there is none the nearest one (decided, beyond
+// the paper: with the estimate a few degrees off in a tight turn, a clutter
+// maximum of 0.06 lay nearer than the true 0.72 peak, and the localiser
+// stalled behind the robot in the closed-loop demo). Peaks farther than
+// max_distance_rad are never taken. nullptr when no peak qualifies.
+const IccPeak* peakAgreeingWith(std::span<const IccPeak> peaks, double theta_rad, double degrees_per_column,
+                                double tolerance_rad, double max_distance_rad);
+
 // Wraps a shift in columns into (-W/2, W/2].
 double wrapShift(double shift_columns, int width);
 

@@ -7,6 +7,7 @@
 // localisation). All buffers are allocated in the constructor; predict(),
 // observe() and the queries do not allocate.
 #include <cstddef>
+#include <numbers>
 #include <span>
 #include <vector>
 
@@ -33,6 +34,9 @@ struct MarkovParams {
   double estimate_half_window_m = 0.5;     // estimate = posterior mean within this of the peak
   double confidence_half_window_m = 0.14;  // confidence = posterior mass within this of the peak
   int reference_window_count = 11;         // paper §3.4: ICC against 11 references
+  // A reference's score is that of its peak agreeing with theta_delta:
+  // the strongest within this of it, else the nearest (peakAgreeingWith).
+  double orientation_tolerance_rad = 15.0 * std::numbers::pi / 180.0;
   int max_observations = 32;               // capacity of observe()'s scratch; extra ones are ignored
   // Converts an ICC image shift in columns to degrees: 360 / W (W = 360 by default).
   double degrees_per_column = 1.0;
@@ -90,6 +94,9 @@ class MarkovLocaliser {
   // windowStart_m() + j * state_spacing_m.
   std::span<const double> probabilities() const { return p_; }
   double windowStart_m() const;
+  // Distance of the last state on the route (the route length rounded down
+  // to whole states): where mass that predicts past the end piles up.
+  double lastStateDistance_m() const { return last_state_ * params_.state_spacing_m; }
   double stateDistance(int window_index) const;
   const MarkovParams& params() const { return params_; }
   const RouteGeometry& route() const { return *route_; }
@@ -100,7 +107,7 @@ class MarkovLocaliser {
   void recentre();
   void normalise();
   void blur(double variance_states2);
-  static double observationScore(std::span<const IccPeak> peaks, double theta_delta_rad,
+  static double observationScore(std::span<const IccPeak> peaks, double theta_delta_rad, double orientation_tolerance_rad,
                                  double degrees_per_column);
 
   const RouteGeometry* route_;

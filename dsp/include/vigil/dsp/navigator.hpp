@@ -110,6 +110,12 @@ class Navigator {
   // A reference's spectrum from its grey panorama (route-load time).
   void computeReferenceSpectrum(const cv::Mat& grey_panorama, ReferenceSpectrum& out);
 
+  // The last frame's per-reference peaks as the localiser saw them (relative
+  // to the route heading at the prediction), for diagnostics and telemetry.
+  std::span<const ReferenceObservation> observations() const {
+    return {observations_.data(), static_cast<std::size_t>(slot_count_)};
+  }
+
   // One patrol frame from a raw camera image.
   const NavigationState& step(const cv::Mat& raw, const OdometryDelta& odometry, const ReferenceSpectra& references);
   // The same from an already unwarped grey panorama.
@@ -129,6 +135,9 @@ class Navigator {
     int reference_index = -1;
     std::size_t peak_count = 0;
     std::array<IccPeak, kMaxPeaks> peaks{};
+    // The same peaks expressed relative to the route heading at the predicted
+    // position (for the Markov filter's orientation-consistent choice).
+    std::array<IccPeak, kMaxPeaks> peaks_at_estimate{};
   };
   int findSlot(int reference_index) const;
   // Peaks of a slot refined on its saved spectrum, those within the Kalman
