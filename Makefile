@@ -37,11 +37,14 @@ test-dev: dev
 test-release: release
 	ctest --test-dir build/release $(CTEST_ARGS)
 
+# Both benchmarks write JSON; each binary measures ours against its baseline
+# in the same run (docs/performance.md explains the figures).
+BENCH_ARGS = --benchmark_repetitions=5 --benchmark_enable_random_interleaving=true \
+  --benchmark_report_aggregates_only=true --benchmark_out_format=json
 bench: release
 	@mkdir -p build/bench
-	build/release/tests/bench/bench_navigation --benchmark_repetitions=5 \
-	  --benchmark_report_aggregates_only=true \
-	  --benchmark_out=build/bench/navigation.json --benchmark_out_format=json
+	build/release/tests/bench/bench_navigation $(BENCH_ARGS) --benchmark_out=build/bench/navigation.json
+	build/release/tests/bench/bench_fft $(BENCH_ARGS) --benchmark_out=build/bench/fft.json
 
 format:
 	git ls-files '*.cpp' '*.hpp' | xargs clang-format -i

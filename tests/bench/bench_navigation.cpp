@@ -57,14 +57,8 @@ cv::Mat syntheticRawFrame(unsigned seed) {
 }
 
 CatadioptricModel benchMirror() {
-  CatadioptricModel m;
-  m.cx_px = 320.0;
-  m.cy_px = 240.0;
-  m.r_inner_px = 45.0;
-  m.r_outer_px = 230.0;
-  m.elevation_inner_deg = -50.0;
-  m.elevation_outer_deg = 30.0;
-  return m;
+  return {.cx_px = 320.0, .cy_px = 240.0, .r_inner_px = 45.0, .r_outer_px = 230.0, .elevation_inner_deg = -50.0,
+          .elevation_outer_deg = 30.0, .radius_poly = {}};
 }
 
 PanoramaSpec panoramaSpec(int w, int h) {

@@ -94,14 +94,8 @@ std::pair<double, double> closestOnPath(const std::vector<Point>& path, const Po
 
 CameraConfig demoCamera() {
   CameraConfig camera;
-  dsp::CatadioptricModel mirror;
-  mirror.cx_px = 320.0;
-  mirror.cy_px = 240.0;
-  mirror.r_inner_px = 45.0;
-  mirror.r_outer_px = 230.0;
-  mirror.elevation_inner_deg = -50.0;
-  mirror.elevation_outer_deg = 30.0;
-  camera.model = mirror;
+  camera.model = dsp::CatadioptricModel{.cx_px = 320.0, .cy_px = 240.0, .r_inner_px = 45.0, .r_outer_px = 230.0,
+                                        .elevation_inner_deg = -50.0, .elevation_outer_deg = 30.0, .radius_poly = {}};
   camera.image_width = 640;
   camera.image_height = 480;
   camera.panorama.width = 360;
