@@ -7,11 +7,21 @@
 namespace vigil::drivers {
 
 namespace {
-bool axisOk(int axis) { return axis >= 0 && axis < static_cast<int>(kJoystickAxes); }
-bool buttonOk(int button) { return button >= 0 && button < static_cast<int>(kJoystickButtons); }
-bool scaleOk(double scale) { return std::isfinite(scale) && scale >= 0.0; }
-std::size_t index(int axis) { return static_cast<std::size_t>(axis); }
-std::uint32_t bit(int button) { return 1U << static_cast<unsigned>(button); }
+bool axisOk(int axis) {
+  return axis >= 0 && axis < static_cast<int>(kJoystickAxes);
+}
+bool buttonOk(int button) {
+  return button >= 0 && button < static_cast<int>(kJoystickButtons);
+}
+bool scaleOk(double scale) {
+  return std::isfinite(scale) && scale >= 0.0;
+}
+std::size_t index(int axis) {
+  return static_cast<std::size_t>(axis);
+}
+std::uint32_t bit(int button) {
+  return 1U << static_cast<unsigned>(button);
+}
 }  // namespace
 
 Expected<void> TeleopMapping::validate() const {
@@ -22,7 +32,8 @@ Expected<void> TeleopMapping::validate() const {
   if (!scaleOk(scale_linear) || !scaleOk(scale_angular) || !scaleOk(scale_linear_turbo) ||
       !scaleOk(scale_angular_turbo))
     return makeError("teleop: scales must be finite and >= 0");
-  if (!buttonOk(enable_button)) return makeError("teleop: enable_button must be 0..31 (the deadman is required)");
+  if (!buttonOk(enable_button))
+    return makeError("teleop: enable_button must be 0..31 (the deadman is required)");
   if (enable_turbo_button != -1 && !buttonOk(enable_turbo_button))
     return makeError("teleop: enable_turbo_button must be -1 (none) or 0..31");
   if (enable_turbo_button == enable_button)
@@ -51,7 +62,8 @@ TeleopCommand TeleopMapping::map(const JoystickState& state) const {
     return command;  // zero, not enabled
   const bool turbo = buttonHeld(state, enable_turbo_button);
   command.enabled = true;
-  command.linear_mps = (turbo ? scale_linear_turbo : scale_linear) * applyDeadzone(state.axes[index(axis_linear)]);
+  command.linear_mps =
+      (turbo ? scale_linear_turbo : scale_linear) * applyDeadzone(state.axes[index(axis_linear)]);
   command.angular_radps =
       (turbo ? scale_angular_turbo : scale_angular) * applyDeadzone(state.axes[index(axis_angular)]);
   return command;

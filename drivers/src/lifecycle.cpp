@@ -6,9 +6,12 @@ namespace vigil::drivers {
 
 const char* toString(LifecycleState state) {
   switch (state) {
-    case LifecycleState::kUnconfigured: return "unconfigured";
-    case LifecycleState::kInactive: return "inactive";
-    case LifecycleState::kActive: return "active";
+    case LifecycleState::kUnconfigured:
+      return "unconfigured";
+    case LifecycleState::kInactive:
+      return "inactive";
+    case LifecycleState::kActive:
+      return "active";
   }
   return "unknown";
 }

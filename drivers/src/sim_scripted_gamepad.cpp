@@ -10,8 +10,12 @@ namespace vigil::drivers::sim {
 
 namespace {
 constexpr const char* kDevice = "scripted gamepad";
-bool positive(double v) { return std::isfinite(v) && v > 0.0; }
-double wrapPi(double a) { return std::remainder(a, 2.0 * std::numbers::pi); }
+bool positive(double v) {
+  return std::isfinite(v) && v > 0.0;
+}
+double wrapPi(double a) {
+  return std::remainder(a, 2.0 * std::numbers::pi);
+}
 }  // namespace
 
 ScriptedGamepad::ScriptedGamepad(std::vector<Pose2D> route, const TeleopMapping& mapping,
@@ -31,8 +35,10 @@ Expected<void> ScriptedGamepad::configure() {
   if (!positive(p.min_turn_radius_m)) return bad("min_turn_radius_m must be > 0");
   if (!positive(p.lookahead_m)) return bad("lookahead_m must be > 0");
   if (!positive(p.goal_tolerance_m)) return bad("goal_tolerance_m must be > 0");
-  if (!(p.corner_rad >= 0.0) || !(p.corner_zone_m >= 0.0)) return bad("corner_rad and corner_zone_m must be >= 0");
-  if (p.turbo && mapping_.enable_turbo_button < 0) return bad("turbo asked for but the mapping has no turbo button");
+  if (!(p.corner_rad >= 0.0) || !(p.corner_zone_m >= 0.0))
+    return bad("corner_rad and corner_zone_m must be >= 0");
+  if (p.turbo && mapping_.enable_turbo_button < 0)
+    return bad("turbo asked for but the mapping has no turbo button");
 
   cumulative_m_.assign(route_.size(), 0.0);
   turn_rad_.assign(route_.size(), 0.0);
@@ -86,7 +92,8 @@ ScriptedGamepad::Point ScriptedGamepad::pointAt(double s_m) const {
 
 bool ScriptedGamepad::nearCorner(double s_m) const {
   for (std::size_t i = 1; i + 1 < route_.size(); ++i) {
-    if (std::abs(turn_rad_[i]) > params_.corner_rad && std::abs(cumulative_m_[i] - s_m) <= params_.corner_zone_m)
+    if (std::abs(turn_rad_[i]) > params_.corner_rad &&
+        std::abs(cumulative_m_[i] - s_m) <= params_.corner_zone_m)
       return true;
   }
   return false;
@@ -168,7 +175,8 @@ void ScriptedGamepad::update(const Pose2D& true_pose, std::int64_t now_ns) {
   mapping_.express(v, v * kappa, turbo, state_);
   if (now_ns >= params_.release_deadman_at_ns) {
     state_.buttons &= ~(1U << static_cast<unsigned>(mapping_.enable_button));
-    if (mapping_.enable_turbo_button >= 0) state_.buttons &= ~(1U << static_cast<unsigned>(mapping_.enable_turbo_button));
+    if (mapping_.enable_turbo_button >= 0)
+      state_.buttons &= ~(1U << static_cast<unsigned>(mapping_.enable_turbo_button));
   }
 }
 

@@ -10,18 +10,25 @@ namespace {
 constexpr const char* kDevice = "sim base";
 constexpr double kNsPerS = 1e9;
 
-std::int64_t toNs(double seconds) { return static_cast<std::int64_t>(std::llround(seconds * kNsPerS)); }
+std::int64_t toNs(double seconds) {
+  return static_cast<std::int64_t>(std::llround(seconds * kNsPerS));
+}
 
 // One controller cycle of the ARCOS-style ramp: towards `target`, speeding
 // up by at most accel*dt and slowing down by at most decel*dt.
 double ramp(double current, double target, double accel, double decel, double dt_s) {
-  const bool speeding_up = std::abs(target) > std::abs(current) && (current == 0.0 || (current > 0.0) == (target > 0.0));
+  const bool speeding_up =
+      std::abs(target) > std::abs(current) && (current == 0.0 || (current > 0.0) == (target > 0.0));
   const double max_change = (speeding_up ? accel : decel) * dt_s;
   return current + std::clamp(target - current, -max_change, max_change);
 }
 
-bool positive(double v) { return std::isfinite(v) && v > 0.0; }
-bool nonNegative(double v) { return std::isfinite(v) && v >= 0.0; }
+bool positive(double v) {
+  return std::isfinite(v) && v > 0.0;
+}
+bool nonNegative(double v) {
+  return std::isfinite(v) && v >= 0.0;
+}
 }  // namespace
 
 SimSkidSteerParams SimSkidSteerParams::ideal() {
@@ -43,13 +50,15 @@ Expected<void> SimSkidSteerBase::configure() {
   if (!positive(p.wheel_separation_m)) return bad("wheel_separation_m must be > 0");
   if (!(std::isfinite(p.skid_track_factor) && p.skid_track_factor >= 1.0))
     return bad("skid_track_factor must be >= 1 (skid steer never turns tighter than its wheels)");
-  if (!(std::isfinite(p.track_error) && std::abs(p.track_error) < 0.5)) return bad("track_error must be in (-0.5, 0.5)");
+  if (!(std::isfinite(p.track_error) && std::abs(p.track_error) < 0.5))
+    return bad("track_error must be in (-0.5, 0.5)");
   if (!positive(p.max_linear_mps) || !positive(p.max_angular_radps) || !positive(p.max_wheel_mps))
     return bad("speed limits must be > 0");
   if (!positive(p.linear_accel_mps2) || !positive(p.linear_decel_mps2) || !positive(p.angular_accel_radps2) ||
       !positive(p.angular_decel_radps2))
     return bad("acceleration limits must be > 0");
-  if (!nonNegative(p.control_latency_s) || p.control_latency_s > 1.0) return bad("control_latency_s must be in [0, 1]");
+  if (!nonNegative(p.control_latency_s) || p.control_latency_s > 1.0)
+    return bad("control_latency_s must be in [0, 1]");
   if (p.command_timeout_ns <= 0) return bad("command_timeout_ns must be > 0");
   if (!nonNegative(p.odometry_period_s)) return bad("odometry_period_s must be >= 0");
   if (!(std::isfinite(p.encoder_scale) && p.encoder_scale > 0.5 && p.encoder_scale < 2.0))
@@ -86,7 +95,8 @@ Expected<void> SimSkidSteerBase::configure() {
 
 Expected<void> SimSkidSteerBase::activate() {
   if (auto ok = lifecycle_.checkActivate(kDevice); !ok) return ok;
-  if (estop_) return makeError(std::string(kDevice) + ": cannot enable the motors while the e-stop is pressed");
+  if (estop_)
+    return makeError(std::string(kDevice) + ": cannot enable the motors while the e-stop is pressed");
   motors_enabled_ = true;
   watchdog_.reset();
   watchdog_stopped_ = false;
@@ -170,7 +180,8 @@ void SimSkidSteerBase::step(double dt_s) {
   }
   if (!motors_enabled_ || estop_) target_v = target_w = 0.0;
   ramp_linear_mps_ = ramp(ramp_linear_mps_, target_v, p.linear_accel_mps2, p.linear_decel_mps2, dt_s);
-  ramp_angular_radps_ = ramp(ramp_angular_radps_, target_w, p.angular_accel_radps2, p.angular_decel_radps2, dt_s);
+  ramp_angular_radps_ =
+      ramp(ramp_angular_radps_, target_w, p.angular_accel_radps2, p.angular_decel_radps2, dt_s);
   if (!motors_enabled_ || estop_ || stalled_) ramp_linear_mps_ = ramp_angular_radps_ = 0.0;
 
   // Wheel speeds as the encoders count them, from the believed track.

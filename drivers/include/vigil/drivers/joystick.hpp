@@ -61,7 +61,7 @@ static_assert(std::is_trivially_copyable_v<TeleopCommand>);
 struct TeleopMapping {
   int axis_linear = 1;
   int axis_angular = 0;
-  double scale_linear = 0.5;  // m/s at full stick
+  double scale_linear = 0.5;   // m/s at full stick
   double scale_angular = 0.5;  // rad/s at full stick
   double scale_linear_turbo = 1.0;
   double scale_angular_turbo = 1.0;

@@ -37,7 +37,8 @@ class ScriptedGamepad final : public Joystick {
  public:
   // `route`: waypoints in order (headings are ignored); the robot is expected
   // near the first one. Copied at construction; nothing allocates later.
-  ScriptedGamepad(std::vector<Pose2D> route, const TeleopMapping& mapping, const ScriptedGamepadParams& params);
+  ScriptedGamepad(std::vector<Pose2D> route, const TeleopMapping& mapping,
+                  const ScriptedGamepadParams& params);
 
   // Errors: fewer than two waypoints, repeated waypoints, bad mapping or
   // speeds, turbo asked for without a turbo button.
@@ -69,9 +70,9 @@ class ScriptedGamepad final : public Joystick {
   ScriptedGamepadParams params_;
   Lifecycle lifecycle_;
 
-  std::vector<double> cumulative_m_;   // route length up to each waypoint
-  std::vector<double> turn_rad_;       // heading change at each waypoint (0 at the ends)
-  std::size_t segment_ = 0;            // segment of the closest point
+  std::vector<double> cumulative_m_;  // route length up to each waypoint
+  std::vector<double> turn_rad_;      // heading change at each waypoint (0 at the ends)
+  std::size_t segment_ = 0;           // segment of the closest point
   double progress_m_ = 0.0;
   bool finished_ = false;
   bool unplugged_ = false;

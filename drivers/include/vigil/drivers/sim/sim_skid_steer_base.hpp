@@ -3,6 +3,8 @@
 // Pioneer P3-AT under ARCOS. Lockstep: the world advances the injected clock
 // and then calls step(dt) with the same interval; nothing here reads a clock
 // of its own or allocates after construction.
+// Not thread-safe: the lockstep world calls send(), step() and the readers
+// from one thread (a real driver sits behind SPSC queues instead).
 //
 // Model, in the order a command travels:
 //  1. send() puts the set-point into a fixed delay ring; it takes effect
@@ -52,11 +54,11 @@ struct SimSkidSteerParams {
   double odometry_period_s = 0.1;  // 0: a report every step
 
   // Odometry errors.
-  double encoder_scale = 1.03;            // odometry distance / true distance
+  double encoder_scale = 1.03;              // odometry distance / true distance
   double wheel_noise_m_per_sqrt_m = 0.005;  // per wheel: error std grows with sqrt(distance)
-  double slip_rate_per_m = 0.02;          // slip onsets per metre of wheel travel (encoder count)
-  double slip_fraction = 0.2;             // a slipping wheel's ground distance is (1 - this) x its encoder's
-  double slip_length_m = 0.2;             // wheel travel one slip event lasts
+  double slip_rate_per_m = 0.02;            // slip onsets per metre of wheel travel (encoder count)
+  double slip_fraction = 0.2;  // a slipping wheel's ground distance is (1 - this) x its encoder's
+  double slip_length_m = 0.2;  // wheel travel one slip event lasts
 
   std::uint64_t seed = 1;
   Pose2D start_pose{};  // true pose at configure()
