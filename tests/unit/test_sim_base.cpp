@@ -2,6 +2,7 @@
 // e-stop, odometry error model, determinism and no heap in step().
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <numbers>
 #include <vector>
@@ -54,7 +55,8 @@ SimSkidSteerParams noLatency(SimSkidSteerParams p) {
 
 TEST(SimBaseKinematics, StraightLineCoversRampedDistance) {
   Rig rig(SimSkidSteerParams::ideal());
-  const double v = 0.5, T = 10.0, a = rig.base.params().linear_accel_mps2, lat = rig.base.params().control_latency_s;
+  const double v = 0.5, T = 10.0, a = rig.base.params().linear_accel_mps2,
+               lat = rig.base.params().control_latency_s;
   rig.run(T, v, 0.0);
   const auto pose = rig.base.truePose();
   // Trapezoid: latency, then ramp at a, then cruise.
@@ -167,7 +169,8 @@ TEST_P(SimBaseWatchdog, StopsByItselfWhenCommandsStopAndResumesWhenTheyReturn) {
   EXPECT_NEAR(rig.base.trueLinearMps(), 0.3, 1e-9) << "stopped before the timeout";
   EXPECT_EQ(rig.base.health().count(BaseFailure::kWatchdogStop), 0U);
   rig.run(0.1 + 0.3 / p.linear_decel_mps2, 0.0, 0.0, false);
-  EXPECT_EQ(rig.base.trueLinearMps(), 0.0) << "still moving " << rig.t() - t_last << " s after the last command";
+  EXPECT_EQ(rig.base.trueLinearMps(), 0.0)
+      << "still moving " << rig.t() - t_last << " s after the last command";
   EXPECT_EQ(rig.base.health().count(BaseFailure::kWatchdogStop), 1U);
   EXPECT_EQ(rig.base.health().level, HealthLevel::kDegraded);
   rig.run(2.0, 0.3, 0.0);
@@ -253,7 +256,8 @@ TEST(SimBaseOdometry, ReportsEverySipPeriod) {
   }
   // The first step reports at once, then on the 100 ms grid from configure().
   ASSERT_EQ(stamps.size(), 11U);
-  for (std::size_t i = 1; i < stamps.size(); ++i) EXPECT_EQ(stamps[i], static_cast<std::int64_t>(i) * 100'000'000);
+  for (std::size_t i = 1; i < stamps.size(); ++i)
+    EXPECT_EQ(stamps[i], static_cast<std::int64_t>(i) * 100'000'000);
 }
 
 SimSkidSteerParams scaleAndNoise(std::uint64_t seed) {
@@ -297,7 +301,8 @@ TEST(SimBaseOdometry, NoiseGrowsWithTheSquareRootOfDistance) {
     return std::pair{m, std::sqrt(s / static_cast<double>(v.size() - 1))};
   };
   const double sigma = 0.005, track = SimSkidSteerParams::ideal().believedTrackM();
-  const double want_d = sigma * std::sqrt(encoder_m / 2.0), want_h = sigma * std::sqrt(2.0 * encoder_m) / track;
+  const double want_d = sigma * std::sqrt(encoder_m / 2.0),
+               want_h = sigma * std::sqrt(2.0 * encoder_m) / track;
   const auto [md, sd] = stats(dist_err);
   const auto [mh, sh] = stats(heading_err);
   EXPECT_NEAR(sd / want_d, 1.0, 0.3) << "distance error std " << sd << " m, expected " << want_d;
@@ -325,19 +330,29 @@ TEST(SimBaseOdometry, SlipEventsHappenAtTheConfiguredRate) {
   p.slip_length_m = 0.2;
   p.slip_fraction = 0.2;
   p.odometry_period_s = 0.0;
-  p.seed = 11;
-  Rig rig(p);
-  rig.run(400.0, 1.0, 0.0);
-  BaseOdometry odo;
-  ASSERT_TRUE(rig.base.latestOdometry(odo));
-  // No onset while a slip lasts: events = rate * D / (1 + rate * L).
-  const double rl = p.slip_rate_per_m * p.slip_length_m;
-  const double expected = p.slip_rate_per_m * odo.distance_m / (1.0 + rl);
-  EXPECT_NEAR(rig.base.slipEvents(), expected, 4.0 * std::sqrt(expected));
+  // 5 x 400 m: about 900 events, so a rate 10 % off shows (3 sigma).
+  std::uint32_t events = 0;
+  double odo_m = 0.0, true_m = 0.0, max_heading_err = 0.0;
+  for (std::uint64_t seed = 1; seed <= 5; ++seed) {
+    p.seed = seed;
+    Rig rig(p);
+    rig.run(400.0, 1.0, 0.0);
+    BaseOdometry odo;
+    ASSERT_TRUE(rig.base.latestOdometry(odo));
+    events += rig.base.slipEvents();
+    odo_m += odo.distance_m;
+    true_m += rig.base.trueDistanceM();
+    max_heading_err = std::max(max_heading_err, std::abs(odo.heading_rad - rig.base.truePose().heading_rad));
+  }
+  // No onset while a slip lasts (L plus the step that ends it):
+  // events = rate * D / (1 + rate * (L + step travel)).
+  const double rl = p.slip_rate_per_m * (p.slip_length_m + 1.0 * kDt);
+  const double expected = p.slip_rate_per_m * odo_m / (1.0 + rl);
+  EXPECT_NEAR(events, expected, 3.0 * std::sqrt(expected));
   // A slipping wheel covers (1 - f) of its encoder's distance, one wheel of two.
-  const double slipping_share = rl / (1.0 + rl);
-  EXPECT_NEAR(odo.distance_m / rig.base.trueDistanceM(), 1.0 / (1.0 - 0.5 * p.slip_fraction * slipping_share), 0.003);
-  EXPECT_GT(std::abs(odo.heading_rad - rig.base.truePose().heading_rad), 1e-3) << "slips should bend the path";
+  const double slipping_share = p.slip_rate_per_m * p.slip_length_m / (1.0 + rl);
+  EXPECT_NEAR(odo_m / true_m, 1.0 / (1.0 - 0.5 * p.slip_fraction * slipping_share), 0.002);
+  EXPECT_GT(max_heading_err, 1e-3) << "slips should bend the path";
 
   p.slip_rate_per_m = 0.0;
   Rig none(p);
