@@ -8,15 +8,10 @@
 
 #include <opencv2/core.hpp>
 
+#include "vigil/drivers/sim/pose.hpp"
 #include "vigil/dsp/camera_model.hpp"
 
 namespace vigil::drivers::sim {
-
-struct Pose2D {
-  double x_m = 0.0;
-  double y_m = 0.0;
-  double heading_rad = 0.0;  // counter-clockwise from +x
-};
 
 struct BoxRoomParams {
   double size_x_m = 9.0;   // the room spans [0, size_x] x [0, size_y]
