@@ -26,7 +26,7 @@ const Crop kCrops[] = {
     {"glass-door", "interior", {965, 190, 45, 170}, {90, 210}},
     {"painting", "interior", {20, 190, 56, 108}, {84, 162}},
     {"screen", "interior", {274, 219, 110, 64}, {165, 96}},
-    {"wood-floor", "interior", {150, 380, 250, 60}, {250, 120}},
+    {"wood-floor", "interior", {440, 398, 150, 40}, {300, 120}},
     {"carpet", "interior", {620, 440, 360, 70}, {360, 140}},
     {"curtain", "interior", {478, 150, 44, 200}, {66, 200}},
     {"sheer", "interior", {540, 170, 150, 160}, {150, 160}},
