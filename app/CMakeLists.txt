@@ -10,7 +10,8 @@ find_package(ZLIB REQUIRED)  # crc32 for the route file's per-record checksums
 target_link_libraries(vigil_app PUBLIC vigil_dsp vigil_drivers vigil_rtos_shim
                       tomlplusplus::tomlplusplus CLI11::CLI11 spdlog::spdlog
                       nlohmann_json::nlohmann_json opencv_imgcodecs ZLIB::ZLIB)
-target_compile_definitions(vigil_app PUBLIC VIGIL_VERSION="${PROJECT_VERSION}")
+target_compile_definitions(vigil_app PUBLIC VIGIL_VERSION="${PROJECT_VERSION}"
+                           PRIVATE VIGIL_CONFIG_DIR="${PROJECT_SOURCE_DIR}/config")
 vigil_target_warnings(vigil_app)
 
 add_executable(vigil ${CMAKE_CURRENT_SOURCE_DIR}/src/main.cpp)

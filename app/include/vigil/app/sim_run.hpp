@@ -1,0 +1,57 @@
+#pragma once
+// A whole teach-then-patrol in a simulated world, through the real firmware
+// tasks (Firmware) in the lockstep scheduler: the world's robot base, camera
+// and scripted gamepad are driver backends; nothing here steers the robot.
+// Used by `vigil sim`, `vigil demo`, the scenario tests and `make sim-eval`.
+#include <cstdint>
+#include <filesystem>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "vigil/dsp/expected.hpp"
+#include "vigil/dsp/route_model.hpp"
+
+namespace vigil::app {
+
+struct SimOptions {
+  std::filesystem::path world_file;  // config/worlds/<name>.toml or any world file
+  std::uint64_t seed = 1;
+  std::filesystem::path out_dir;  // metrics.json, trajectory.csv, route/ are written here
+  bool suitcase = false;          // anomalies during the patrol (not while teaching)
+  bool person = false;
+  double light_gain = 1.0;  // patrol lighting (teach is at 1.0)
+  bool lamp_off = false;
+  // Patrol start offset from the route's start: nullopt = drawn from the
+  // seed (lateral up to 0.3 m either side, heading up to 10 deg).
+  std::optional<double> lateral_offset_m;
+  std::optional<double> heading_offset_deg;
+  double patrol_odometry_scale = 1.0;  // wheel odometry scale error during the patrol only
+  dsp::ReferencePolicy reference_policy = dsp::ReferencePolicy::kMaxSeparation;  // 35 cm / 5 deg, or every 7 cm
+  double control_rate_hz = 15.0;
+  bool camera_effects = true;  // sensor noise, auto gain, blur, vignetting
+  bool write_files = true;     // trajectory.csv, metrics.json (tests may skip them)
+};
+
+struct SimSummary {
+  nlohmann::json metrics;  // docs/datasets.md "Simulated run"
+  bool completed = false;
+  std::optional<double> convergence_m;
+  double lateral_rms_m = 0.0;
+  double lateral_max_m = 0.0;
+  double along_route_rms_m = 0.0;
+  double heading_rms_deg = 0.0;
+  double realtime_factor = 0.0;  // simulated time / wall time
+  std::vector<std::string> events;  // mission transitions, as log lines
+};
+
+// Errors: bad world file (names file, line, key), unwritable output folder.
+Expected<SimSummary> runSimulation(const SimOptions& options);
+
+// `name` is a world file path, or the name of a shipped world looked up in
+// the configuration folder (VIGIL_CONFIG_DIR, else the build's config/).
+std::filesystem::path resolveWorld(const std::string& name);
+
+}  // namespace vigil::app

@@ -1,0 +1,400 @@
+#include "vigil/app/sim_run.hpp"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdlib>
+#include <fstream>
+#include <limits>
+#include <numbers>
+#include <random>
+#include <string>
+#include <vector>
+
+#include <opencv2/core.hpp>
+
+#include "vigil/app/camera_config.hpp"
+#include "vigil/app/firmware.hpp"
+#include "vigil/drivers/sim/renderer.hpp"
+#include "vigil/drivers/sim/scripted_gamepad.hpp"
+#include "vigil/drivers/sim/sim_camera.hpp"
+#include "vigil/drivers/sim/sim_skid_steer_base.hpp"
+#include "vigil/drivers/sim/world.hpp"
+#include "vigil/rtos/lockstep_scheduler.hpp"
+
+#ifndef VIGIL_CONFIG_DIR
+#define VIGIL_CONFIG_DIR "config"
+#endif
+
+namespace vigil::app {
+
+namespace {
+
+namespace fs = std::filesystem;
+using drivers::sim::Pose2D;
+using rtos::kNsPerMs;
+using rtos::kNsPerS;
+using rtos::TimeNs;
+
+constexpr double kDegToRad = std::numbers::pi / 180.0;
+
+// The simulated robot's camera: a 640x480 webcam looking up into the mirror
+// (the same model the navigation unwarps with).
+CameraConfig simCamera() {
+  CameraConfig camera;
+  camera.model = dsp::CatadioptricModel{.cx_px = 320.0,
+                                        .cy_px = 240.0,
+                                        .r_inner_px = 45.0,
+                                        .r_outer_px = 230.0,
+                                        .elevation_inner_deg = -50.0,
+                                        .elevation_outer_deg = 30.0,
+                                        .radius_poly = {},
+                                        .forward_angle_deg = 90.0,
+                                        .flip = true};
+  camera.image_width = 640;
+  camera.image_height = 480;
+  camera.panorama = {360, 64, 25.0, -45.0};
+  return camera;
+}
+
+// The true taught path (polyline of true positions) and queries on it.
+class TruePath {
+ public:
+  void add(const Pose2D& p) {
+    if (!points_.empty() && std::hypot(p.x_m - points_.back().x_m, p.y_m - points_.back().y_m) < 0.01) return;
+    if (!points_.empty())
+      cumulative_.push_back(cumulative_.back() + std::hypot(p.x_m - points_.back().x_m, p.y_m - points_.back().y_m));
+    else
+      cumulative_.push_back(0.0);
+    points_.push_back(p);
+  }
+  struct Closest {
+    double distance_m = 0.0;
+    double along_m = 0.0;
+    double heading_rad = 0.0;  // path direction there
+  };
+  Closest closest(double x, double y) const {
+    Closest best{std::numeric_limits<double>::infinity(), 0.0, 0.0};
+    for (std::size_t i = 0; i + 1 < points_.size(); ++i) {
+      const double dx = points_[i + 1].x_m - points_[i].x_m;
+      const double dy = points_[i + 1].y_m - points_[i].y_m;
+      const double len2 = dx * dx + dy * dy;
+      const double t = len2 > 0.0 ? std::clamp(((x - points_[i].x_m) * dx + (y - points_[i].y_m) * dy) / len2, 0.0, 1.0)
+                                  : 0.0;
+      const double d = std::hypot(points_[i].x_m + t * dx - x, points_[i].y_m + t * dy - y);
+      if (d < best.distance_m) best = {d, cumulative_[i] + t * (cumulative_[i + 1] - cumulative_[i]), std::atan2(dy, dx)};
+    }
+    return best;
+  }
+  const std::vector<Pose2D>& points() const { return points_; }
+  double length() const { return cumulative_.empty() ? 0.0 : cumulative_.back(); }
+
+ private:
+  std::vector<Pose2D> points_;
+  std::vector<double> cumulative_;
+};
+
+double percentile(std::vector<double> v, double q) {
+  if (v.empty()) return 0.0;
+  std::sort(v.begin(), v.end());
+  const auto i = static_cast<std::size_t>(std::clamp(q * static_cast<double>(v.size() - 1), 0.0,
+                                                     static_cast<double>(v.size() - 1)));
+  return v[i];
+}
+
+// The firmware talks to one base; the simulation swaps the robot under it
+// between teaching and patrolling (it is carried back to the start).
+class ForwardingBase final : public drivers::BaseDriver {
+ public:
+  void set(drivers::BaseDriver* target) { target_ = target; }
+  Expected<void> configure() override { return target_->configure(); }
+  Expected<void> activate() override { return target_->activate(); }
+  Expected<void> deactivate() override { return target_->deactivate(); }
+  drivers::LifecycleState state() const override { return target_->state(); }
+  bool send(const drivers::BaseCommand& c) override { return target_->send(c); }
+  bool latestOdometry(drivers::BaseOdometry& o) const override { return target_->latestOdometry(o); }
+  drivers::BaseHealth health() const override { return target_->health(); }
+  std::int64_t commandTimeoutNs() const override { return target_->commandTimeoutNs(); }
+
+ private:
+  drivers::BaseDriver* target_ = nullptr;
+};
+
+struct Sample {
+  double t_s;
+  Pose2D truth;
+  ControlStatus status;
+  double travelled_m;
+  TruePath::Closest closest;
+};
+
+}  // namespace
+
+fs::path resolveWorld(const std::string& name) {
+  const fs::path as_path(name);
+  if (as_path.has_extension() || name.find('/') != std::string::npos) return as_path;
+  const char* env = std::getenv("VIGIL_CONFIG_DIR");
+  const fs::path dir = env != nullptr ? fs::path(env) : fs::path(VIGIL_CONFIG_DIR);
+  return dir / "worlds" / (name + ".toml");
+}
+
+Expected<SimSummary> runSimulation(const SimOptions& opt) {
+  const auto wall_start = std::chrono::steady_clock::now();
+  auto world = drivers::sim::loadWorld(opt.world_file);
+  if (!world) return makeError(world.error().message);
+  if (world->route_waypoints.size() < 2) return makeError(opt.world_file.string() + ": route has fewer than 2 waypoints");
+  std::error_code ec;
+  const fs::path route_dir = opt.out_dir / "route";
+  fs::create_directories(route_dir, ec);
+  if (ec) return makeError("cannot create " + route_dir.string() + ": " + ec.message());
+  if (!(opt.control_rate_hz >= 1.0 && opt.control_rate_hz <= 30.0))
+    return makeError("control rate must be in [1, 30] Hz");
+
+  // Patrol start offset, from the seed unless given.
+  std::mt19937_64 rng(opt.seed * 7919 + 17);
+  std::uniform_real_distribution<double> unit(-1.0, 1.0);
+  const double lateral_m = opt.lateral_offset_m.value_or(0.3 * unit(rng));
+  const double heading_deg = opt.heading_offset_deg.value_or(10.0 * unit(rng));
+
+  const CameraConfig camera = simCamera();
+  const auto& mirror = std::get<dsp::CatadioptricModel>(camera.model);
+  const auto& wp = world->route_waypoints;
+  const double start_heading = std::atan2(wp[1].y_m - wp[0].y_m, wp[1].x_m - wp[0].x_m);
+  const Pose2D route_start{wp[0].x_m, wp[0].y_m, start_heading};
+
+  rtos::ManualClock clock(0);
+  drivers::sim::Scenario teach_scenario;
+  teach_scenario.seed = opt.seed;
+  teach_scenario.effects = opt.camera_effects ? drivers::sim::CameraEffects{} : drivers::sim::CameraEffects::none();
+  drivers::sim::WorldRenderer renderer(*world, mirror, {camera.image_width, camera.image_height}, teach_scenario);
+
+  // The teach run's base: nominal odometry (the patrol's scale error is a
+  // change since teaching: tyre wear, a different floor).
+  drivers::sim::SimSkidSteerParams base_params;
+  base_params.seed = opt.seed;
+  base_params.encoder_scale = 1.0;
+  base_params.start_pose = route_start;
+  drivers::sim::SimSkidSteerBase teach_base(base_params, clock);
+  if (auto r = teach_base.configure(); !r) return makeError("sim base: " + r.error().message);
+  if (auto r = teach_base.activate(); !r) return makeError("sim base: " + r.error().message);
+  drivers::sim::SimSkidSteerBase* robot = &teach_base;  // the robot in the world now
+  ForwardingBase base_link;
+  base_link.set(robot);
+
+  std::vector<Pose2D> pad_route;
+  for (const auto& p : wp) pad_route.push_back({p.x_m, p.y_m, 0.0});
+  const drivers::TeleopMapping teleop;
+  drivers::sim::ScriptedGamepad pad(pad_route, teleop, {});
+  if (auto r = pad.configure(); !r) return makeError("gamepad: " + r.error().message);
+  if (auto r = pad.activate(); !r) return makeError("gamepad: " + r.error().message);
+
+  drivers::sim::SimCamera sim_camera(
+      [&](TimeNs now, cv::Mat& image) {
+        renderer.renderRaw(robot->truePose(), static_cast<double>(now) / static_cast<double>(kNsPerS), image);
+      },
+      clock, "sim camera (" + world->name + ")");
+
+  FirmwareParams params;
+  params.camera = camera;
+  params.selector.policy = opt.reference_policy;
+  params.teleop = teleop;
+  params.route_file = route_dir / "route.vgr";
+  auto firmware = Firmware::create(params, {&sim_camera, &base_link, &pad});
+  if (!firmware) return makeError(firmware.error().message);
+  Firmware& fw = **firmware;
+
+  // The task table in lockstep: the world's physics first, then the
+  // firmware's tasks in priority order, then telemetry.
+  rtos::LockstepScheduler scheduler(clock);
+  const TimeNs physics_period = 10 * kNsPerMs;
+  const auto control_period = static_cast<TimeNs>(std::llround(1e9 / opt.control_rate_hz));
+  bool teaching_drive = false;
+  std::vector<double> control_us;
+  std::vector<Sample> samples;
+  double travelled = 0.0;
+  Pose2D last_truth = robot->truePose();
+  TruePath taught;
+  enum class Phase { kTeach, kPatrol } phase = Phase::kTeach;
+
+  scheduler.add({"world", 100, physics_period, 0}, [&](TimeNs now) {
+    robot->step(static_cast<double>(physics_period) / static_cast<double>(kNsPerS));
+    if (teaching_drive) pad.update(robot->truePose(), now);
+  });
+  scheduler.add({"control", 90, control_period, 0}, [&](TimeNs now) {
+    const auto t0 = std::chrono::steady_clock::now();
+    fw.control(now);
+    control_us.push_back(std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - t0).count());
+  });
+  scheduler.add({"safety", 80, 20 * kNsPerMs, 0}, [&](TimeNs now) { fw.safety(now); });
+  scheduler.add({"io", 50, 50 * kNsPerMs, 0}, [&](TimeNs now) { fw.io(now); });
+  scheduler.add({"telemetry", 10, control_period, 0}, [&](TimeNs now) {
+    const Pose2D truth = robot->truePose();
+    if (phase == Phase::kTeach) {
+      if (fw.state() == MissionState::kTeach) taught.add(truth);
+      return;
+    }
+    travelled += std::hypot(truth.x_m - last_truth.x_m, truth.y_m - last_truth.y_m);
+    last_truth = truth;
+    samples.push_back({static_cast<double>(now) / 1e9, truth, fw.status(), travelled, taught.closest(truth.x_m, truth.y_m)});
+  });
+
+  // ---- Teach: the operator presses teach and drives the route with the pad.
+  scheduler.runUntil(clock.now() + 500 * kNsPerMs);  // frames and odometry flowing
+  fw.press(MissionInput::kTeachButton, clock.now());
+  if (fw.state() != MissionState::kTeach) return makeError("teach did not start: " + std::string(fw.transitions().back().detail.view()));
+  teaching_drive = true;
+  const TimeNs teach_limit = clock.now() + 900 * kNsPerS;
+  while (!pad.finished() && clock.now() < teach_limit && fw.state() == MissionState::kTeach)
+    scheduler.runUntil(clock.now() + 100 * kNsPerMs);
+  teaching_drive = false;
+  const double teach_time_s = static_cast<double>(clock.now()) / 1e9;
+  if (fw.state() != MissionState::kTeach) return makeError("teaching ended early: " + std::string(fw.transitions().back().detail.view()));
+  if (!pad.finished()) return makeError("the scripted operator did not finish the route in 900 s");
+  fw.press(MissionInput::kTeachButton, clock.now());
+  const TimeNs save_limit = clock.now() + 5 * kNsPerS;
+  while (fw.state() == MissionState::kTeach && clock.now() < save_limit) scheduler.runUntil(clock.now() + 50 * kNsPerMs);
+  if (fw.state() != MissionState::kIdle || fw.transitions().back().cause != MissionInput::kRouteSaved)
+    return makeError("route not saved: " + std::string(fw.transitions().back().detail.view()));
+  const int references = fw.status().references_taught;
+
+  // ---- Patrol: the robot is put back at the start, off the route by the
+  // offset, with the patrol's odometry error; then the patrol button.
+  const Pose2D patrol_start{route_start.x_m - lateral_m * std::sin(start_heading),
+                            route_start.y_m + lateral_m * std::cos(start_heading),
+                            start_heading + heading_deg * kDegToRad};
+  base_params.start_pose = patrol_start;
+  base_params.encoder_scale = opt.patrol_odometry_scale;
+  base_params.seed = opt.seed + 1000;
+  drivers::sim::SimSkidSteerBase patrol_base(base_params, clock);
+  if (auto r = patrol_base.configure(); !r) return makeError("sim base: " + r.error().message);
+  if (auto r = patrol_base.activate(); !r) return makeError("sim base: " + r.error().message);
+  robot = &patrol_base;
+  base_link.set(robot);
+  drivers::sim::Scenario patrol_scenario = teach_scenario;
+  patrol_scenario.suitcase = opt.suitcase;
+  patrol_scenario.person = opt.person;
+  patrol_scenario.light_gain = opt.light_gain;
+  patrol_scenario.lamp_off = opt.lamp_off;
+  renderer.setScenario(patrol_scenario);
+  last_truth = robot->truePose();
+  scheduler.runUntil(clock.now() + 500 * kNsPerMs);
+  phase = Phase::kPatrol;
+  const TimeNs patrol_start_ns = clock.now();
+  fw.press(MissionInput::kPatrolButton, clock.now());
+  if (fw.state() != MissionState::kPatrol) return makeError("patrol refused: " + std::string(fw.patrolRefusal()));
+  const TimeNs patrol_limit = clock.now() + static_cast<TimeNs>((2.0 * teach_time_s + 60.0) * 1e9);
+  while ((fw.state() == MissionState::kPatrol || fw.state() == MissionState::kAlarm) && clock.now() < patrol_limit)
+    scheduler.runUntil(clock.now() + 100 * kNsPerMs);
+  const bool completed = fw.state() == MissionState::kIdle && fw.transitions().back().cause == MissionInput::kEndOfRoute;
+
+  // ---- Figures (docs/datasets.md "Simulated run").
+  SimSummary summary;
+  summary.completed = completed;
+  int safe_stops = 0;
+  for (const auto& t : fw.transitions()) {
+    if (t.to == MissionState::kSafeStop) ++safe_stops;
+    summary.events.push_back(std::to_string(static_cast<double>(t.stamp_ns) / 1e9) + " s " +
+                             std::string(toString(t.from)) + " -> " + std::string(toString(t.to)) + " (" +
+                             std::string(toString(t.cause)) +
+                             (t.detail.view().empty() ? "" : ": " + std::string(t.detail.view())) + ")");
+  }
+  // Convergence: lateral < 5 cm from there on for at least 2 m travelled.
+  std::optional<double> convergence;
+  {
+    std::optional<double> below_since;
+    for (const Sample& s : samples) {
+      if (s.closest.distance_m < 0.05) {
+        if (!below_since) below_since = s.travelled_m;
+        if (!convergence && s.travelled_m - *below_since >= 2.0) convergence = below_since;
+      } else {
+        below_since.reset();
+        if (convergence && s.travelled_m - *convergence < 2.0) convergence.reset();
+      }
+    }
+  }
+  auto stats = [&](bool steady_only, double& lat_rms, double& lat_max, double& along_rms, double& head_rms) {
+    double sl = 0, sa = 0, sh = 0;
+    int n = 0;
+    lat_max = 0;
+    for (const Sample& s : samples) {
+      if (steady_only && (!convergence || s.travelled_m < *convergence)) continue;
+      if (s.status.state != MissionState::kPatrol && s.status.state != MissionState::kAlarm) continue;
+      const double lat = s.closest.distance_m;
+      const double along = s.status.navigation.distance_m - s.closest.along_m;
+      const double theta_true = std::remainder(s.truth.heading_rad - s.closest.heading_rad, 2.0 * std::numbers::pi);
+      const double dh = std::remainder(s.status.navigation.theta_delta_rad - theta_true, 2.0 * std::numbers::pi);
+      sl += lat * lat;
+      sa += along * along;
+      sh += dh * dh;
+      lat_max = std::max(lat_max, lat);
+      ++n;
+    }
+    lat_rms = n > 0 ? std::sqrt(sl / n) : 0.0;
+    along_rms = n > 0 ? std::sqrt(sa / n) : 0.0;
+    head_rms = n > 0 ? std::sqrt(sh / n) / kDegToRad : 0.0;
+    return n;
+  };
+  double lat_rms = 0, lat_max = 0, along_rms = 0, head_rms = 0;
+  const int steady_n = stats(true, lat_rms, lat_max, along_rms, head_rms);
+  double lat_rms_all = 0, lat_max_all = 0, along_rms_all = 0, head_rms_all = 0;
+  stats(false, lat_rms_all, lat_max_all, along_rms_all, head_rms_all);
+  const double wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - wall_start).count();
+  const double sim_s = static_cast<double>(clock.now()) / 1e9;
+
+  summary.convergence_m = convergence;
+  summary.lateral_rms_m = lat_rms;
+  summary.lateral_max_m = lat_max;
+  summary.along_route_rms_m = along_rms;
+  summary.heading_rms_deg = head_rms;
+  summary.realtime_factor = wall_s > 0 ? sim_s / wall_s : 0.0;
+
+  nlohmann::json& m = summary.metrics;
+  m["world"] = world->name;
+  m["seed"] = opt.seed;
+  m["route_length_m"] = taught.length();
+  m["references"] = references;
+  m["sim_time_s"] = sim_s;
+  m["wall_time_s"] = wall_s;
+  m["realtime_factor"] = summary.realtime_factor;
+  m["start_offset"] = {{"lateral_m", lateral_m}, {"heading_deg", heading_deg}};
+  auto& rf = m["route_following"];
+  rf["completed"] = completed;
+  rf["convergence_m"] = convergence ? nlohmann::json(*convergence) : nlohmann::json(nullptr);
+  const bool steady = steady_n > 0;
+  rf["lateral_rms_m"] = steady ? nlohmann::json(lat_rms) : nlohmann::json(nullptr);
+  rf["lateral_max_m"] = steady ? nlohmann::json(lat_max) : nlohmann::json(nullptr);
+  rf["along_route_rms_m"] = steady ? nlohmann::json(along_rms) : nlohmann::json(nullptr);
+  rf["heading_rms_deg"] = steady ? nlohmann::json(head_rms) : nlohmann::json(nullptr);
+  rf["lateral_rms_m_all"] = lat_rms_all;
+  rf["lateral_max_m_all"] = lat_max_all;
+  rf["along_route_rms_m_all"] = along_rms_all;
+  rf["heading_rms_deg_all"] = head_rms_all;
+  rf["safe_stops"] = safe_stops;
+  int misses = 0;
+  for (double us : control_us)
+    if (us * 1e3 > static_cast<double>(control_period)) ++misses;
+  m["timing"] = {{"control_compute_us_p50", percentile(control_us, 0.5)},
+                 {"control_compute_us_p99", percentile(control_us, 0.99)},
+                 {"deadline_misses", misses}};
+  m["events"] = summary.events;
+
+  if (opt.write_files) {
+    std::ofstream csv(opt.out_dir / "trajectory.csv");
+    csv << "t_s,x_m,y_m,heading_rad,d_est_m,theta_delta_est_rad,v_mps,omega_radps,state,lateral_m,along_error_m\n";
+    for (const Sample& s : samples) {
+      csv << s.t_s - static_cast<double>(patrol_start_ns) / 1e9 << ',' << s.truth.x_m << ',' << s.truth.y_m << ','
+          << s.truth.heading_rad << ',' << s.status.navigation.distance_m << ','
+          << s.status.navigation.theta_delta_rad << ',' << s.status.command_linear_mps << ','
+          << s.status.command_angular_radps << ',' << toString(s.status.state) << ',' << s.closest.distance_m << ','
+          << s.status.navigation.distance_m - s.closest.along_m << '\n';
+    }
+    std::ofstream taught_csv(opt.out_dir / "taught_path.csv");
+    taught_csv << "x_m,y_m,heading_rad\n";
+    for (const Pose2D& p : taught.points()) taught_csv << p.x_m << ',' << p.y_m << ',' << p.heading_rad << '\n';
+    std::ofstream(opt.out_dir / "metrics.json") << m.dump(2) << '\n';
+    if (!csv || !taught_csv) return makeError("cannot write into " + opt.out_dir.string());
+  }
+  return summary;
+}
+
+}  // namespace vigil::app
