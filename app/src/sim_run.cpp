@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstdio>
 #include <cstdlib>
 #include <fstream>
 #include <limits>
@@ -15,6 +16,7 @@
 
 #include "vigil/app/camera_config.hpp"
 #include "vigil/app/firmware.hpp"
+#include "vigil/app/sim_plots.hpp"
 #include "vigil/drivers/sim/renderer.hpp"
 #include "vigil/drivers/sim/scripted_gamepad.hpp"
 #include "vigil/drivers/sim/sim_camera.hpp"
@@ -72,6 +74,7 @@ class TruePath {
     double distance_m = 0.0;
     double along_m = 0.0;
     double heading_rad = 0.0;  // path direction there
+    double signed_m = 0.0;     // distance_m, + when left of the path
   };
   Closest closest(double x, double y) const {
     Closest best{std::numeric_limits<double>::infinity(), 0.0, 0.0};
@@ -82,7 +85,11 @@ class TruePath {
       const double t = len2 > 0.0 ? std::clamp(((x - points_[i].x_m) * dx + (y - points_[i].y_m) * dy) / len2, 0.0, 1.0)
                                   : 0.0;
       const double d = std::hypot(points_[i].x_m + t * dx - x, points_[i].y_m + t * dy - y);
-      if (d < best.distance_m) best = {d, cumulative_[i] + t * (cumulative_[i + 1] - cumulative_[i]), std::atan2(dy, dx)};
+      if (d < best.distance_m) {
+        const double h = std::atan2(dy, dx);
+        const double left = std::cos(h) * (y - points_[i].y_m - t * dy) - std::sin(h) * (x - points_[i].x_m - t * dx);
+        best = {d, cumulative_[i] + t * (cumulative_[i + 1] - cumulative_[i]), h, left >= 0.0 ? d : -d};
+      }
     }
     return best;
   }
@@ -392,6 +399,30 @@ Expected<SimSummary> runSimulation(const SimOptions& opt) {
     taught_csv << "x_m,y_m,heading_rad\n";
     for (const Pose2D& p : taught.points()) taught_csv << p.x_m << ',' << p.y_m << ',' << p.heading_rad << '\n';
     std::ofstream(opt.out_dir / "metrics.json") << m.dump(2) << '\n';
+    // The pictures people look at: top-down paths, lateral error along the route.
+    TopDownPlotInput top;
+    top.world = &*world;
+    for (const Pose2D& p : taught.points()) top.taught.push_back({p.x_m, p.y_m});
+    LateralPlotInput lateral;
+    for (const Sample& s : samples) {
+      top.repeated.push_back({s.truth.x_m, s.truth.y_m});
+      lateral.route_distance_m.push_back(s.closest.along_m);
+      lateral.lateral_error_m.push_back(s.closest.signed_m);
+    }
+    if (opt.suitcase) top.anomalies.push_back({world->suitcase.centre.x_m, world->suitcase.centre.y_m});
+    if (opt.person)
+      for (const auto& p : world->person.path) top.anomalies.push_back({p.x_m, p.y_m});
+    char title[160];
+    std::snprintf(title, sizeof title, "%s, seed %llu: %s, lateral RMS %.1f cm after convergence", world->name.c_str(),
+                  static_cast<unsigned long long>(opt.seed), completed ? "completed" : "NOT completed",
+                  100.0 * lat_rms);
+    top.title = title;
+    lateral.title = title;
+    lateral.convergence_m = convergence ? *convergence : -1.0;
+    if (auto r = writeTopDownPlot(opt.out_dir / "top_down.png", top); !r) return makeError(r.error().message);
+    if (!lateral.route_distance_m.empty())
+      if (auto r = writeLateralErrorPlot(opt.out_dir / "lateral_error.png", lateral); !r)
+        return makeError(r.error().message);
     if (!csv || !taught_csv) return makeError("cannot write into " + opt.out_dir.string());
   }
   return summary;
