@@ -2,7 +2,7 @@
 #   make demo   install what is missing, build, run the main job
 #   make test   install what is missing, build, run all tests
 #   make bench  run the benchmarks, JSON into build/bench/
-.PHONY: all deps demo test test-dev test-release bench release dev format tidy clean
+.PHONY: all deps demo test test-dev test-release bench sim-eval release dev format tidy clean
 
 JOBS ?= $(shell nproc)
 CTEST_ARGS ?= --output-on-failure -j$(JOBS)
@@ -45,6 +45,11 @@ bench: release
 	@mkdir -p build/bench
 	build/release/tests/bench/bench_navigation $(BENCH_ARGS) --benchmark_out=build/bench/navigation.json
 	build/release/tests/bench/bench_fft $(BENCH_ARGS) --benchmark_out=build/bench/fft.json
+
+# The closed-loop acceptance table: 3 worlds x 10 seeds x 4 cases (~1 h on
+# this machine). Markdown in build/sim-eval/sim-eval.md.
+sim-eval: release
+	build/release/app/vigil sim-eval --out build/sim-eval --seeds 10
 
 format:
 	git ls-files '*.cpp' '*.hpp' | xargs clang-format -i

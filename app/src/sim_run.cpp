@@ -173,6 +173,7 @@ Expected<SimSummary> runSimulation(const SimOptions& opt) {
   drivers::sim::Scenario teach_scenario;
   teach_scenario.seed = opt.seed;
   teach_scenario.effects = opt.camera_effects ? drivers::sim::CameraEffects{} : drivers::sim::CameraEffects::none();
+  teach_scenario.effects.auto_gain = opt.camera_effects && opt.auto_gain;
   drivers::sim::WorldRenderer renderer(*world, mirror, {camera.image_width, camera.image_height}, teach_scenario);
 
   // The teach run's base: nominal odometry (the patrol's scale error is a

@@ -85,6 +85,7 @@ TEST_F(SimScenario, OfficeSevenCentimetreReferencesAndOdometryScaleError) {
 TEST_F(SimScenario, LabUnderDimLighting) {
   SimOptions opt = world("lab", 8);
   opt.light_gain = 0.6;
+  opt.auto_gain = false;  // fixed exposure: the images really are 40 % darker
   const SimSummary s = run(opt, "lab_dim");
   EXPECT_TRUE(s.completed);
   EXPECT_LE(s.lateral_rms_m, 0.03);

@@ -30,6 +30,7 @@ struct SimCliOptions {
   double heading_deg = 0.0;
   double rate_hz = 15.0;
   bool no_effects = false;
+  bool fixed_exposure = false;
 };
 
 int runSim(const SimCliOptions& cli) {
@@ -60,6 +61,7 @@ int runSim(const SimCliOptions& cli) {
   opt.patrol_odometry_scale = cli.odometry_scale;
   opt.control_rate_hz = cli.rate_hz;
   opt.camera_effects = !cli.no_effects;
+  opt.auto_gain = !cli.fixed_exposure;
   auto result = runSimulation(opt);
   if (!result) return badInput(kName, result.error().message);
   const auto& rf = result->metrics["route_following"];
@@ -95,6 +97,7 @@ Command addSimCommand(CLI::App& app) {
   opt->heading = sub->add_option("--heading-offset", opt->heading_deg, "Patrol start heading error, deg");
   sub->add_option("--rate", opt->rate_hz, "Camera / control rate, Hz")->capture_default_str();
   sub->add_flag("--no-camera-effects", opt->no_effects, "Render without noise, gain, blur, vignetting");
+  sub->add_flag("--fixed-exposure", opt->fixed_exposure, "No automatic gain: lighting changes reach the images");
   return {sub, [opt] { return runSim(*opt); }};
 }
 

@@ -27,6 +27,7 @@ Command addUnwarpCommand(CLI::App& app);
 Command addIccCommand(CLI::App& app);
 Command addDemoCommand(CLI::App& app);
 Command addSimCommand(CLI::App& app);
+Command addSimEvalCommand(CLI::App& app);
 
 // Prints "vigil <command>: <message>" on stderr and returns kExitBadInput.
 int badInput(const std::string& command, const std::string& message);

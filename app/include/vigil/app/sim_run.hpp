@@ -32,6 +32,9 @@ struct SimOptions {
   dsp::ReferencePolicy reference_policy = dsp::ReferencePolicy::kMaxSeparation;  // 35 cm / 5 deg, or every 7 cm
   double control_rate_hz = 15.0;
   bool camera_effects = true;  // sensor noise, auto gain, blur, vignetting
+  // Off: fixed exposure, so a lighting change reaches the images in full
+  // (with it the camera's gain control hides most of a global change).
+  bool auto_gain = true;
   bool write_files = true;     // trajectory.csv, metrics.json (tests may skip them)
 };
 
