@@ -8,7 +8,7 @@
 #include <vector>
 
 #include "vigil/drivers/joystick.hpp"
-#include "vigil/drivers/sim_room.hpp"
+#include "vigil/drivers/sim/pose.hpp"
 
 namespace vigil::drivers::sim {
 

@@ -25,7 +25,7 @@
 #include <random>
 
 #include "vigil/drivers/base.hpp"
-#include "vigil/drivers/sim_room.hpp"
+#include "vigil/drivers/sim/pose.hpp"
 #include "vigil/rtos/clock.hpp"
 
 namespace vigil::drivers::sim {
