@@ -36,7 +36,7 @@ std::string_view toString(MissionInput input);
 
 // A short reason, copied in (no allocation): "camera silent 212 ms".
 struct MissionDetail {
-  std::array<char, 96> text{};
+  std::array<char, 256> text{};
   static MissionDetail of(std::string_view s);
   std::string_view view() const;
 };
