@@ -1,0 +1,32 @@
+#pragma once
+// Anomaly detection (paper §4; docs/algorithms.md §6): one interface, several
+// methods. Input: the live colour panorama and the reference panorama the
+// localiser matched, already aligned in azimuth (the estimated theta_delta
+// shift undone). Output: a binary anomaly image of the same size.
+#include <memory>
+#include <string>
+#include <string_view>
+
+#include <opencv2/core.hpp>
+
+#include "vigil/dsp/expected.hpp"
+
+namespace vigil::dsp {
+
+class AnomalyDetector {
+ public:
+  virtual ~AnomalyDetector() = default;
+  // "diff", "sparse", "dense" or "robust".
+  virtual std::string_view name() const = 0;
+  // live, reference: CV_8UC3 (or CV_8UC1), same size and type. mask: CV_8UC1,
+  // same size, 255 = anomalous, 0 = normal. Buffers are allocated on the
+  // first call at a size and reused after that (the anomaly task does not
+  // allocate per frame). Throws cv::Exception on mismatched inputs (callers
+  // validate user input first).
+  virtual void detect(const cv::Mat& live, const cv::Mat& reference, cv::Mat& mask) = 0;
+  // Methods that search for horizontal correspondences (sparse, dense,
+  // robust) bound it by this many pixels either way; others ignore it.
+  virtual void setMaxDisparity(int pixels) { (void)pixels; }
+};
+
+}  // namespace vigil::dsp
