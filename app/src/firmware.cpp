@@ -38,8 +38,10 @@ Firmware::Firmware(const FirmwareParams& params, const FirmwareDevices& devices,
   teach_frontend_.emplace(unwarper_.mapX(), unwarper_.mapY(), unwarper_.inputSize(),
                           params_.navigator.frame_channels);
   const dsp::PanoramaSpec& spec = unwarper_.spec();
-  for (TeachSlot& slot : teach_slots_) slot.panorama.create(spec.height, spec.width, CV_8UC1);
-  teach_panorama_.create(spec.height, spec.width, CV_8UC1);
+  for (TeachSlot& slot : teach_slots_) {
+    slot.images[0].create(spec.height, spec.width, CV_8UC1);
+    slot.images[1].create(spec.height, spec.width, CV_8UC3);
+  }
   frame_.image.create(params_.camera.image_height, params_.camera.image_width, CV_8UC3);
 }
 
@@ -115,7 +117,8 @@ void Firmware::controlTeach(std::int64_t now_ns, const drivers::BaseOdometry& od
     return;
   }
   TeachSlot& slot = teach_slots_[(teach_head_ + teach_count_) % kTeachSlots];
-  teach_frontend_->applyLuma(frame_.image, slot.panorama);
+  teach_frontend_->applyLuma(frame_.image, slot.images[0]);
+  teach_frontend_->apply(frame_.image, slot.images[1]);
   slot.meta = {teach_index_++, taken.distance_m, taken.x_m, taken.y_m, taken.heading_rad, frame_.capture_time_ns};
   ++teach_count_;
   status_.references_taught = static_cast<int>(teach_index_);
@@ -203,6 +206,7 @@ void Firmware::startTeach(std::int64_t now_ns) {
   RouteHeaderInfo info;
   const dsp::PanoramaSpec& spec = unwarper_.spec();
   info.images.push_back({"nav_grey", spec.width, spec.height, CV_8UC1});
+  info.images.push_back({"anomaly_colour", spec.width, spec.height, CV_8UC3});
   auto writer = RouteWriter::create(params_.route_file, formatCameraConfig(params_.camera), info);
   if (!writer) {
     apply(mission_.handle(MissionInput::kRouteSaveFailed, now_ns, route_valid_,
@@ -220,7 +224,7 @@ void Firmware::startTeach(std::int64_t now_ns) {
 void Firmware::drainTeachSlots(std::int64_t now_ns) {
   while (teach_count_ > 0 && writer_) {
     TeachSlot& slot = teach_slots_[teach_head_];
-    if (auto r = writer_->append(slot.meta, std::span<const cv::Mat>(&slot.panorama, 1)); !r) {
+    if (auto r = writer_->append(slot.meta, std::span<const cv::Mat>(slot.images)); !r) {
       writer_.reset();
       apply(mission_.handle(MissionInput::kRouteSaveFailed, now_ns, route_valid_, MissionDetail::of(r.error().message)));
       teach_count_ = 0;

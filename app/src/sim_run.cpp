@@ -13,10 +13,14 @@
 #include <vector>
 
 #include <opencv2/core.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
 
 #include "vigil/app/camera_config.hpp"
 #include "vigil/app/firmware.hpp"
+#include "vigil/app/route_store.hpp"
 #include "vigil/app/sim_plots.hpp"
+#include "vigil/dsp/remap.hpp"
 #include "vigil/drivers/sim/renderer.hpp"
 #include "vigil/drivers/sim/scripted_gamepad.hpp"
 #include "vigil/drivers/sim/sim_camera.hpp"
@@ -224,6 +228,65 @@ Expected<SimSummary> runSimulation(const SimOptions& opt) {
   TruePath taught;
   enum class Phase { kTeach, kPatrol } phase = Phase::kTeach;
 
+  TimeNs patrol_start_ns = 0;
+  // Dataset export and recording (patrol only): colour references from the
+  // route file, the live frame unwarped in colour, truth from the renderer.
+  std::vector<cv::Mat> colour_refs;
+  std::optional<dsp::RouteGeometry> export_route;
+  const dsp::BilinearRemap colour_remap(fw.unwarper().mapX(), fw.unwarper().mapY(), fw.unwarper().inputSize(), 3);
+  double next_export_m = 0.0;
+  double next_record_m = 0.0;
+  int exported = 0;
+  int exported_with_anomaly = 0;
+  nlohmann::json dataset_meta;
+  cv::Mat live_pano, ref_aligned, truth_pano, truth_mask;
+  auto exportFrame = [&](TimeNs now, const Pose2D& truth) -> Expected<void> {
+    const ControlStatus& st = fw.status();
+    if (st.state != MissionState::kPatrol || colour_refs.empty()) return {};
+    const dsp::NavigationState& nav = st.navigation;
+    const int ref = nav.bracket_fraction < 0.5 ? nav.bracket_behind : nav.bracket_front;
+    if (ref < 0 || static_cast<std::size_t>(ref) >= colour_refs.size()) return {};
+    colour_remap.apply(fw.lastFrame(), live_pano);
+    // live ~ np.roll(ref, k) with k = shift = -theta_delta * W / 2 pi.
+    const int w = live_pano.cols;
+    const int k = static_cast<int>(std::lround(-nav.theta_delta_rad * w / (2.0 * std::numbers::pi)));
+    const cv::Mat& r = colour_refs[static_cast<std::size_t>(ref)];
+    ref_aligned.create(r.size(), r.type());
+    for (int c = 0; c < w; ++c) r.col(((c - k) % w + w) % w).copyTo(ref_aligned.col(c));
+    renderer.renderPanorama(truth, static_cast<double>(now) / 1e9, camera.panorama, truth_pano, &truth_mask);
+    const int truth_pixels = cv::countNonZero(truth_mask);
+    char stem[16];
+    std::snprintf(stem, sizeof stem, "%04d", exported);
+    const fs::path dir = opt.out_dir / "dataset";
+    if (opt.export_dataset) {
+      for (const auto& [sub, img] : {std::pair<const char*, const cv::Mat*>{"ref", &ref_aligned},
+                                     {"live", &live_pano}, {"truth", &truth_mask}})
+        if (!cv::imwrite((dir / sub / (std::string(stem) + ".png")).string(), *img))
+          return makeError("cannot write " + (dir / sub / (std::string(stem) + ".png")).string());
+      nlohmann::json& entry = dataset_meta["images"][stem];
+      entry["environment"] = world->name;
+      entry["seed"] = opt.seed;
+      entry["t_s"] = static_cast<double>(now - patrol_start_ns) / 1e9;
+      entry["route_distance_m"] = nav.distance_m;
+      entry["reference"] = ref;
+      entry["truth_pixels"] = truth_pixels;
+      ++exported;
+      if (truth_pixels > 0) ++exported_with_anomaly;
+    }
+    if (opt.record && travelled >= next_record_m) {
+      next_record_m += 5.0;
+      cv::Mat truth_bgr, sheet;
+      cv::cvtColor(truth_mask, truth_bgr, cv::COLOR_GRAY2BGR);
+      cv::vconcat(std::vector<cv::Mat>{live_pano, ref_aligned, truth_bgr}, sheet);
+      cv::resize(sheet, sheet, {}, 2.0, 2.0, cv::INTER_NEAREST);
+      char name[64];
+      std::snprintf(name, sizeof name, "frame_%05.1fm.png", nav.distance_m);
+      cv::imwrite((opt.out_dir / "frames" / name).string(), sheet);
+    }
+    return {};
+  };
+  std::optional<std::string> export_error;
+
   scheduler.add({"world", 100, physics_period, 0}, [&](TimeNs now) {
     robot->step(static_cast<double>(physics_period) / static_cast<double>(kNsPerS));
     if (teaching_drive) pad.update(robot->truePose(), now);
@@ -244,6 +307,10 @@ Expected<SimSummary> runSimulation(const SimOptions& opt) {
     travelled += std::hypot(truth.x_m - last_truth.x_m, truth.y_m - last_truth.y_m);
     last_truth = truth;
     samples.push_back({static_cast<double>(now) / 1e9, truth, fw.status(), travelled, taught.closest(truth.x_m, truth.y_m)});
+    if ((opt.export_dataset || opt.record) && travelled >= next_export_m && !export_error) {
+      next_export_m += opt.export_every_m;
+      if (auto r = exportFrame(now, truth); !r) export_error = r.error().message;
+    }
   });
 
   // ---- Teach: the operator presses teach and drives the route with the pad.
@@ -287,13 +354,30 @@ Expected<SimSummary> runSimulation(const SimOptions& opt) {
   last_truth = robot->truePose();
   scheduler.runUntil(clock.now() + 500 * kNsPerMs);
   phase = Phase::kPatrol;
-  const TimeNs patrol_start_ns = clock.now();
+  patrol_start_ns = clock.now();
+  if (opt.export_dataset || opt.record) {
+    for (const char* sub : {"dataset/ref", "dataset/live", "dataset/truth", "frames"}) {
+      fs::create_directories(opt.out_dir / sub, ec);
+      if (ec) return makeError("cannot create " + (opt.out_dir / sub).string() + ": " + ec.message());
+    }
+    auto reader = RouteReader::open(params.route_file);
+    if (!reader) return makeError(reader.error().message);
+    std::vector<cv::Mat> images;
+    for (std::size_t i = 0; i < reader->count(); ++i) {
+      if (auto r = reader->loadImages(i, images); !r) return makeError(r.error().message);
+      colour_refs.push_back(images.at(1).clone());
+    }
+  }
   fw.press(MissionInput::kPatrolButton, clock.now());
   if (fw.state() != MissionState::kPatrol) return makeError("patrol refused: " + std::string(fw.patrolRefusal()));
   const TimeNs patrol_limit = clock.now() + static_cast<TimeNs>((2.0 * teach_time_s + 60.0) * 1e9);
   while ((fw.state() == MissionState::kPatrol || fw.state() == MissionState::kAlarm) && clock.now() < patrol_limit)
     scheduler.runUntil(clock.now() + 100 * kNsPerMs);
   const bool completed = fw.state() == MissionState::kIdle && fw.transitions().back().cause == MissionInput::kEndOfRoute;
+  if (export_error) return makeError(*export_error);
+  if (opt.export_dataset) {
+    std::ofstream(opt.out_dir / "dataset" / "meta.json") << dataset_meta.dump(1) << '\n';
+  }
 
   // ---- Figures (docs/datasets.md "Simulated run").
   SimSummary summary;
@@ -385,6 +469,7 @@ Expected<SimSummary> runSimulation(const SimOptions& opt) {
                  {"control_compute_us_p99", percentile(control_us, 0.99)},
                  {"deadline_misses", misses}};
   m["events"] = summary.events;
+  if (opt.export_dataset) m["dataset"] = {{"images", exported}, {"images_with_anomaly", exported_with_anomaly}};
 
   if (opt.write_files) {
     std::ofstream csv(opt.out_dir / "trajectory.csv");

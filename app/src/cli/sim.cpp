@@ -31,6 +31,8 @@ struct SimCliOptions {
   double rate_hz = 15.0;
   bool no_effects = false;
   bool fixed_exposure = false;
+  bool export_dataset = false;
+  bool record = false;
 };
 
 int runSim(const SimCliOptions& cli) {
@@ -62,6 +64,8 @@ int runSim(const SimCliOptions& cli) {
   opt.control_rate_hz = cli.rate_hz;
   opt.camera_effects = !cli.no_effects;
   opt.auto_gain = !cli.fixed_exposure;
+  opt.export_dataset = cli.export_dataset;
+  opt.record = cli.record;
   auto result = runSimulation(opt);
   if (!result) return badInput(kName, result.error().message);
   const auto& rf = result->metrics["route_following"];
@@ -97,6 +101,8 @@ Command addSimCommand(CLI::App& app) {
   opt->heading = sub->add_option("--heading-offset", opt->heading_deg, "Patrol start heading error, deg");
   sub->add_option("--rate", opt->rate_hz, "Camera / control rate, Hz")->capture_default_str();
   sub->add_flag("--no-camera-effects", opt->no_effects, "Render without noise, gain, blur, vignetting");
+  sub->add_flag("--export-dataset", opt->export_dataset, "Write an anomaly dataset (ref/live/truth) into OUT/dataset");
+  sub->add_flag("--record", opt->record, "Write annotated frames into OUT/frames");
   sub->add_flag("--fixed-exposure", opt->fixed_exposure, "No automatic gain: lighting changes reach the images");
   return {sub, [opt] { return runSim(*opt); }};
 }

@@ -85,14 +85,19 @@ class Firmware {
   // Every transition so far, oldest first (the event log drains it).
   const std::vector<MissionTransition>& transitions() const { return transitions_; }
   std::string_view patrolRefusal() const { return mission_.refused(); }
+  // The frame the control task used last (raw camera image), for recording.
+  const cv::Mat& lastFrame() const { return frame_.image; }
+  const dsp::Unwarper& unwarper() const { return unwarper_; }
   const dsp::RouteGeometry* route() const { return route_ ? &*route_ : nullptr; }
 
  private:
   Firmware(const FirmwareParams& params, const FirmwareDevices& devices, dsp::Unwarper unwarper);
 
+  // A reference on its way to the route file: the grey panorama the
+  // navigation correlates and the colour one anomaly detection compares.
   struct TeachSlot {
     RouteReferenceMeta meta;
-    cv::Mat panorama;  // grey, allocated once
+    std::array<cv::Mat, 2> images;  // grey, colour; allocated once
   };
   static constexpr std::size_t kTeachSlots = 16;
 
@@ -129,7 +134,6 @@ class Firmware {
   std::size_t teach_dropped_ = 0;
   std::optional<RouteWriter> writer_;
   bool finish_teach_requested_ = false;
-  cv::Mat teach_panorama_;
 
   // Patrol: the route and its reference spectra (loaded at PATROL entry).
   std::optional<dsp::RouteGeometry> route_;

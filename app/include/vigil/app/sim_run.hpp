@@ -36,6 +36,13 @@ struct SimOptions {
   // (with it the camera's gain control hides most of a global change).
   bool auto_gain = true;
   bool write_files = true;     // trajectory.csv, metrics.json (tests may skip them)
+  // Anomaly dataset (docs/datasets.md) from the patrol: every export_every_m
+  // the live colour panorama, the matched reference aligned by the estimated
+  // theta_delta, and the renderer's ground-truth mask, into out_dir/dataset.
+  bool export_dataset = false;
+  double export_every_m = 0.25;
+  // A few annotated PNGs (live, reference, truth stacked) into out_dir/frames.
+  bool record = false;
 };
 
 struct SimSummary {
