@@ -125,10 +125,11 @@ int main(int argc, char** argv) {
       if (n == name) return m;
     return cv::Mat();
   };
-  made.emplace_back("bookshelf", bookshelf({get("painting"), get("curtain"), get("fabric-yellow"), get("fabric-green"),
-                                            get("carpet"), get("sheer"), get("screen")},
+  made.emplace_back("bookshelf", bookshelf({get("painting"), get("curtain"), get("fabric-yellow"),
+                                            get("fabric-green"), get("carpet"), get("sheer"), get("screen")},
                                            get("dark-wood")));
-  made.emplace_back("person", person(get("black-curtain"), get("fabric-yellow"), get("desk"), get("wood-floor")));
+  made.emplace_back("person",
+                    person(get("black-curtain"), get("fabric-yellow"), get("desk"), get("wood-floor")));
   made.emplace_back("suitcase", suitcase(get("fabric-green")));
   const std::vector<int> png{cv::IMWRITE_PNG_COMPRESSION, 9};
   for (auto& [n, m] : made) {

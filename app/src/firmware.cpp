@@ -18,12 +18,13 @@ double signedDistance(const drivers::BaseOdometry& from, const drivers::BaseOdom
 
 }  // namespace
 
-Expected<std::unique_ptr<Firmware>> Firmware::create(const FirmwareParams& params, const FirmwareDevices& devices) {
+Expected<std::unique_ptr<Firmware>> Firmware::create(const FirmwareParams& params,
+                                                     const FirmwareDevices& devices) {
   if (devices.camera == nullptr) return makeError("firmware: no camera configured");
   if (devices.base == nullptr) return makeError("firmware: no base configured");
   if (params.route_file.empty()) return makeError("firmware: no route file configured");
-  auto unwarper = dsp::Unwarper::create(params.camera.model, {params.camera.image_width, params.camera.image_height},
-                                        params.camera.panorama);
+  auto unwarper = dsp::Unwarper::create(
+      params.camera.model, {params.camera.image_width, params.camera.image_height}, params.camera.panorama);
   if (!unwarper) return makeError("firmware: camera: " + unwarper.error().message);
   return std::unique_ptr<Firmware>(new Firmware(params, devices, std::move(*unwarper)));
 }
@@ -70,7 +71,8 @@ void Firmware::control(std::int64_t now_ns) {
   } else {
     // No frame this period: the safety task decides when that is a fault;
     // the robot does not act on a stale image.
-    if (mission_.state() == MissionState::kPatrol || mission_.state() == MissionState::kAlarm) stopBase(now_ns);
+    if (mission_.state() == MissionState::kPatrol || mission_.state() == MissionState::kAlarm)
+      stopBase(now_ns);
     return;
   }
   drivers::BaseOdometry odometry{};
@@ -119,7 +121,8 @@ void Firmware::controlTeach(std::int64_t now_ns, const drivers::BaseOdometry& od
   TeachSlot& slot = teach_slots_[(teach_head_ + teach_count_) % kTeachSlots];
   teach_frontend_->applyLuma(frame_.image, slot.images[0]);
   teach_frontend_->apply(frame_.image, slot.images[1]);
-  slot.meta = {teach_index_++, taken.distance_m, taken.x_m, taken.y_m, taken.heading_rad, frame_.capture_time_ns};
+  slot.meta = {teach_index_++, taken.distance_m,  taken.x_m,
+               taken.y_m,      taken.heading_rad, frame_.capture_time_ns};
   ++teach_count_;
   status_.references_taught = static_cast<int>(teach_index_);
 }
@@ -154,7 +157,8 @@ void Firmware::controlPatrol(std::int64_t now_ns, const drivers::BaseOdometry& o
 
 void Firmware::safety(std::int64_t now_ns) {
   const MissionState s = mission_.state();
-  const bool moving_mission = s == MissionState::kTeach || s == MissionState::kPatrol || s == MissionState::kAlarm;
+  const bool moving_mission =
+      s == MissionState::kTeach || s == MissionState::kPatrol || s == MissionState::kAlarm;
   drivers::BaseOdometry odometry{};
   const bool have_odometry = devices_.base->latestOdometry(odometry);
   const bool camera_silent = !have_frame_ || now_ns - last_frame_ns_ > params_.safety.camera_timeout_ns;
@@ -178,7 +182,8 @@ void Firmware::safety(std::int64_t now_ns) {
     apply(mission_.handle(MissionInput::kFault, now_ns, route_valid_, why));
   } else if (s == MissionState::kSafeStop) {
     stopBase(now_ns);
-    if (!fault && mission_.faultActive()) apply(mission_.handle(MissionInput::kFaultCleared, now_ns, route_valid_));
+    if (!fault && mission_.faultActive())
+      apply(mission_.handle(MissionInput::kFaultCleared, now_ns, route_valid_));
   }
 }
 
@@ -198,7 +203,8 @@ void Firmware::press(MissionInput button, std::int64_t now_ns) {
   }
   apply(mission_.handle(button, now_ns, route_valid_, route_valid_ ? MissionDetail{} : route_problem_));
   if (before == MissionState::kIdle && mission_.state() == MissionState::kTeach) startTeach(now_ns);
-  if (mission_.state() == MissionState::kPatrol && before != MissionState::kPatrol && before != MissionState::kAlarm)
+  if (mission_.state() == MissionState::kPatrol && before != MissionState::kPatrol &&
+      before != MissionState::kAlarm)
     navigator_->reset();
 }
 
@@ -226,7 +232,8 @@ void Firmware::drainTeachSlots(std::int64_t now_ns) {
     TeachSlot& slot = teach_slots_[teach_head_];
     if (auto r = writer_->append(slot.meta, std::span<const cv::Mat>(slot.images)); !r) {
       writer_.reset();
-      apply(mission_.handle(MissionInput::kRouteSaveFailed, now_ns, route_valid_, MissionDetail::of(r.error().message)));
+      apply(mission_.handle(MissionInput::kRouteSaveFailed, now_ns, route_valid_,
+                            MissionDetail::of(r.error().message)));
       teach_count_ = 0;
       return;
     }

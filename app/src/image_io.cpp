@@ -10,14 +10,16 @@ Expected<cv::Mat> readImage(const std::filesystem::path& path, int imread_flags)
   std::error_code ec;
   if (path.empty()) return makeError("no image file given");
   if (!std::filesystem::exists(path, ec)) return makeError("no such file: " + path.string());
-  if (std::filesystem::is_directory(path, ec)) return makeError("is a folder, not an image: " + path.string());
+  if (std::filesystem::is_directory(path, ec))
+    return makeError("is a folder, not an image: " + path.string());
   cv::Mat image;
   try {
     image = cv::imread(path.string(), imread_flags);
   } catch (const cv::Exception& e) {
     return makeError("cannot decode image " + path.string() + ": " + e.what());
   }
-  if (image.empty()) return makeError("cannot read image (unreadable, empty or not an image): " + path.string());
+  if (image.empty())
+    return makeError("cannot read image (unreadable, empty or not an image): " + path.string());
   return image;
 }
 
@@ -31,6 +33,8 @@ Expected<void> writeImage(const std::filesystem::path& path, const cv::Mat& imag
   return {};
 }
 
-std::string sizeText(const cv::Mat& image) { return std::to_string(image.cols) + "x" + std::to_string(image.rows); }
+std::string sizeText(const cv::Mat& image) {
+  return std::to_string(image.cols) + "x" + std::to_string(image.rows);
+}
 
 }  // namespace vigil::app

@@ -20,12 +20,12 @@
 #include "vigil/app/firmware.hpp"
 #include "vigil/app/route_store.hpp"
 #include "vigil/app/sim_plots.hpp"
-#include "vigil/dsp/remap.hpp"
 #include "vigil/drivers/sim/renderer.hpp"
 #include "vigil/drivers/sim/scripted_gamepad.hpp"
 #include "vigil/drivers/sim/sim_camera.hpp"
 #include "vigil/drivers/sim/sim_skid_steer_base.hpp"
 #include "vigil/drivers/sim/world.hpp"
+#include "vigil/dsp/remap.hpp"
 #include "vigil/rtos/lockstep_scheduler.hpp"
 
 #ifndef VIGIL_CONFIG_DIR
@@ -69,7 +69,8 @@ class TruePath {
   void add(const Pose2D& p) {
     if (!points_.empty() && std::hypot(p.x_m - points_.back().x_m, p.y_m - points_.back().y_m) < 0.01) return;
     if (!points_.empty())
-      cumulative_.push_back(cumulative_.back() + std::hypot(p.x_m - points_.back().x_m, p.y_m - points_.back().y_m));
+      cumulative_.push_back(cumulative_.back() +
+                            std::hypot(p.x_m - points_.back().x_m, p.y_m - points_.back().y_m));
     else
       cumulative_.push_back(0.0);
     points_.push_back(p);
@@ -86,12 +87,14 @@ class TruePath {
       const double dx = points_[i + 1].x_m - points_[i].x_m;
       const double dy = points_[i + 1].y_m - points_[i].y_m;
       const double len2 = dx * dx + dy * dy;
-      const double t = len2 > 0.0 ? std::clamp(((x - points_[i].x_m) * dx + (y - points_[i].y_m) * dy) / len2, 0.0, 1.0)
-                                  : 0.0;
+      const double t =
+          len2 > 0.0 ? std::clamp(((x - points_[i].x_m) * dx + (y - points_[i].y_m) * dy) / len2, 0.0, 1.0)
+                     : 0.0;
       const double d = std::hypot(points_[i].x_m + t * dx - x, points_[i].y_m + t * dy - y);
       if (d < best.distance_m) {
         const double h = std::atan2(dy, dx);
-        const double left = std::cos(h) * (y - points_[i].y_m - t * dy) - std::sin(h) * (x - points_[i].x_m - t * dx);
+        const double left =
+            std::cos(h) * (y - points_[i].y_m - t * dy) - std::sin(h) * (x - points_[i].x_m - t * dx);
         best = {d, cumulative_[i] + t * (cumulative_[i + 1] - cumulative_[i]), h, left >= 0.0 ? d : -d};
       }
     }
@@ -108,8 +111,8 @@ class TruePath {
 double percentile(std::vector<double> v, double q) {
   if (v.empty()) return 0.0;
   std::sort(v.begin(), v.end());
-  const auto i = static_cast<std::size_t>(std::clamp(q * static_cast<double>(v.size() - 1), 0.0,
-                                                     static_cast<double>(v.size() - 1)));
+  const auto i = static_cast<std::size_t>(
+      std::clamp(q * static_cast<double>(v.size() - 1), 0.0, static_cast<double>(v.size() - 1)));
   return v[i];
 }
 
@@ -153,7 +156,8 @@ Expected<SimSummary> runSimulation(const SimOptions& opt) {
   const auto wall_start = std::chrono::steady_clock::now();
   auto world = drivers::sim::loadWorld(opt.world_file);
   if (!world) return makeError(world.error().message);
-  if (world->route_waypoints.size() < 2) return makeError(opt.world_file.string() + ": route has fewer than 2 waypoints");
+  if (world->route_waypoints.size() < 2)
+    return makeError(opt.world_file.string() + ": route has fewer than 2 waypoints");
   std::error_code ec;
   const fs::path route_dir = opt.out_dir / "route";
   fs::create_directories(route_dir, ec);
@@ -176,9 +180,11 @@ Expected<SimSummary> runSimulation(const SimOptions& opt) {
   rtos::ManualClock clock(0);
   drivers::sim::Scenario teach_scenario;
   teach_scenario.seed = opt.seed;
-  teach_scenario.effects = opt.camera_effects ? drivers::sim::CameraEffects{} : drivers::sim::CameraEffects::none();
+  teach_scenario.effects =
+      opt.camera_effects ? drivers::sim::CameraEffects{} : drivers::sim::CameraEffects::none();
   teach_scenario.effects.auto_gain = opt.camera_effects && opt.auto_gain;
-  drivers::sim::WorldRenderer renderer(*world, mirror, {camera.image_width, camera.image_height}, teach_scenario);
+  drivers::sim::WorldRenderer renderer(*world, mirror, {camera.image_width, camera.image_height},
+                                       teach_scenario);
 
   // The teach run's base: nominal odometry (the patrol's scale error is a
   // change since teaching: tyre wear, a different floor).
@@ -233,7 +239,8 @@ Expected<SimSummary> runSimulation(const SimOptions& opt) {
   // route file, the live frame unwarped in colour, truth from the renderer.
   std::vector<cv::Mat> colour_refs;
   std::optional<dsp::RouteGeometry> export_route;
-  const dsp::BilinearRemap colour_remap(fw.unwarper().mapX(), fw.unwarper().mapY(), fw.unwarper().inputSize(), 3);
+  const dsp::BilinearRemap colour_remap(fw.unwarper().mapX(), fw.unwarper().mapY(), fw.unwarper().inputSize(),
+                                        3);
   double next_export_m = 0.0;
   double next_record_m = 0.0;
   int exported = 0;
@@ -260,7 +267,8 @@ Expected<SimSummary> runSimulation(const SimOptions& opt) {
     const fs::path dir = opt.out_dir / "dataset";
     if (opt.export_dataset) {
       for (const auto& [sub, img] : {std::pair<const char*, const cv::Mat*>{"ref", &ref_aligned},
-                                     {"live", &live_pano}, {"truth", &truth_mask}})
+                                     {"live", &live_pano},
+                                     {"truth", &truth_mask}})
         if (!cv::imwrite((dir / sub / (std::string(stem) + ".png")).string(), *img))
           return makeError("cannot write " + (dir / sub / (std::string(stem) + ".png")).string());
       nlohmann::json& entry = dataset_meta["images"][stem];
@@ -294,7 +302,8 @@ Expected<SimSummary> runSimulation(const SimOptions& opt) {
   scheduler.add({"control", 90, control_period, 0}, [&](TimeNs now) {
     const auto t0 = std::chrono::steady_clock::now();
     fw.control(now);
-    control_us.push_back(std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - t0).count());
+    control_us.push_back(
+        std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - t0).count());
   });
   scheduler.add({"safety", 80, 20 * kNsPerMs, 0}, [&](TimeNs now) { fw.safety(now); });
   scheduler.add({"io", 50, 50 * kNsPerMs, 0}, [&](TimeNs now) { fw.io(now); });
@@ -306,7 +315,8 @@ Expected<SimSummary> runSimulation(const SimOptions& opt) {
     }
     travelled += std::hypot(truth.x_m - last_truth.x_m, truth.y_m - last_truth.y_m);
     last_truth = truth;
-    samples.push_back({static_cast<double>(now) / 1e9, truth, fw.status(), travelled, taught.closest(truth.x_m, truth.y_m)});
+    samples.push_back({static_cast<double>(now) / 1e9, truth, fw.status(), travelled,
+                       taught.closest(truth.x_m, truth.y_m)});
     if ((opt.export_dataset || opt.record) && travelled >= next_export_m && !export_error) {
       next_export_m += opt.export_every_m;
       if (auto r = exportFrame(now, truth); !r) export_error = r.error().message;
@@ -316,18 +326,21 @@ Expected<SimSummary> runSimulation(const SimOptions& opt) {
   // ---- Teach: the operator presses teach and drives the route with the pad.
   scheduler.runUntil(clock.now() + 500 * kNsPerMs);  // frames and odometry flowing
   fw.press(MissionInput::kTeachButton, clock.now());
-  if (fw.state() != MissionState::kTeach) return makeError("teach did not start: " + std::string(fw.transitions().back().detail.view()));
+  if (fw.state() != MissionState::kTeach)
+    return makeError("teach did not start: " + std::string(fw.transitions().back().detail.view()));
   teaching_drive = true;
   const TimeNs teach_limit = clock.now() + 900 * kNsPerS;
   while (!pad.finished() && clock.now() < teach_limit && fw.state() == MissionState::kTeach)
     scheduler.runUntil(clock.now() + 100 * kNsPerMs);
   teaching_drive = false;
   const double teach_time_s = static_cast<double>(clock.now()) / 1e9;
-  if (fw.state() != MissionState::kTeach) return makeError("teaching ended early: " + std::string(fw.transitions().back().detail.view()));
+  if (fw.state() != MissionState::kTeach)
+    return makeError("teaching ended early: " + std::string(fw.transitions().back().detail.view()));
   if (!pad.finished()) return makeError("the scripted operator did not finish the route in 900 s");
   fw.press(MissionInput::kTeachButton, clock.now());
   const TimeNs save_limit = clock.now() + 5 * kNsPerS;
-  while (fw.state() == MissionState::kTeach && clock.now() < save_limit) scheduler.runUntil(clock.now() + 50 * kNsPerMs);
+  while (fw.state() == MissionState::kTeach && clock.now() < save_limit)
+    scheduler.runUntil(clock.now() + 50 * kNsPerMs);
   if (fw.state() != MissionState::kIdle || fw.transitions().back().cause != MissionInput::kRouteSaved)
     return makeError("route not saved: " + std::string(fw.transitions().back().detail.view()));
   const int references = fw.status().references_taught;
@@ -369,11 +382,14 @@ Expected<SimSummary> runSimulation(const SimOptions& opt) {
     }
   }
   fw.press(MissionInput::kPatrolButton, clock.now());
-  if (fw.state() != MissionState::kPatrol) return makeError("patrol refused: " + std::string(fw.patrolRefusal()));
+  if (fw.state() != MissionState::kPatrol)
+    return makeError("patrol refused: " + std::string(fw.patrolRefusal()));
   const TimeNs patrol_limit = clock.now() + static_cast<TimeNs>((2.0 * teach_time_s + 60.0) * 1e9);
-  while ((fw.state() == MissionState::kPatrol || fw.state() == MissionState::kAlarm) && clock.now() < patrol_limit)
+  while ((fw.state() == MissionState::kPatrol || fw.state() == MissionState::kAlarm) &&
+         clock.now() < patrol_limit)
     scheduler.runUntil(clock.now() + 100 * kNsPerMs);
-  const bool completed = fw.state() == MissionState::kIdle && fw.transitions().back().cause == MissionInput::kEndOfRoute;
+  const bool completed =
+      fw.state() == MissionState::kIdle && fw.transitions().back().cause == MissionInput::kEndOfRoute;
   if (export_error) return makeError(*export_error);
   if (opt.export_dataset) {
     std::ofstream(opt.out_dir / "dataset" / "meta.json") << dataset_meta.dump(1) << '\n';
@@ -413,8 +429,10 @@ Expected<SimSummary> runSimulation(const SimOptions& opt) {
       if (s.status.state != MissionState::kPatrol && s.status.state != MissionState::kAlarm) continue;
       const double lat = s.closest.distance_m;
       const double along = s.status.navigation.distance_m - s.closest.along_m;
-      const double theta_true = std::remainder(s.truth.heading_rad - s.closest.heading_rad, 2.0 * std::numbers::pi);
-      const double dh = std::remainder(s.status.navigation.theta_delta_rad - theta_true, 2.0 * std::numbers::pi);
+      const double theta_true =
+          std::remainder(s.truth.heading_rad - s.closest.heading_rad, 2.0 * std::numbers::pi);
+      const double dh =
+          std::remainder(s.status.navigation.theta_delta_rad - theta_true, 2.0 * std::numbers::pi);
       sl += lat * lat;
       sa += along * along;
       sh += dh * dh;
@@ -469,21 +487,24 @@ Expected<SimSummary> runSimulation(const SimOptions& opt) {
                  {"control_compute_us_p99", percentile(control_us, 0.99)},
                  {"deadline_misses", misses}};
   m["events"] = summary.events;
-  if (opt.export_dataset) m["dataset"] = {{"images", exported}, {"images_with_anomaly", exported_with_anomaly}};
+  if (opt.export_dataset)
+    m["dataset"] = {{"images", exported}, {"images_with_anomaly", exported_with_anomaly}};
 
   if (opt.write_files) {
     std::ofstream csv(opt.out_dir / "trajectory.csv");
-    csv << "t_s,x_m,y_m,heading_rad,d_est_m,theta_delta_est_rad,v_mps,omega_radps,state,lateral_m,along_error_m\n";
+    csv << "t_s,x_m,y_m,heading_rad,d_est_m,theta_delta_est_rad,v_mps,omega_radps,state,lateral_m,along_"
+           "error_m\n";
     for (const Sample& s : samples) {
-      csv << s.t_s - static_cast<double>(patrol_start_ns) / 1e9 << ',' << s.truth.x_m << ',' << s.truth.y_m << ','
-          << s.truth.heading_rad << ',' << s.status.navigation.distance_m << ','
+      csv << s.t_s - static_cast<double>(patrol_start_ns) / 1e9 << ',' << s.truth.x_m << ',' << s.truth.y_m
+          << ',' << s.truth.heading_rad << ',' << s.status.navigation.distance_m << ','
           << s.status.navigation.theta_delta_rad << ',' << s.status.command_linear_mps << ','
-          << s.status.command_angular_radps << ',' << toString(s.status.state) << ',' << s.closest.distance_m << ','
-          << s.status.navigation.distance_m - s.closest.along_m << '\n';
+          << s.status.command_angular_radps << ',' << toString(s.status.state) << ',' << s.closest.distance_m
+          << ',' << s.status.navigation.distance_m - s.closest.along_m << '\n';
     }
     std::ofstream taught_csv(opt.out_dir / "taught_path.csv");
     taught_csv << "x_m,y_m,heading_rad\n";
-    for (const Pose2D& p : taught.points()) taught_csv << p.x_m << ',' << p.y_m << ',' << p.heading_rad << '\n';
+    for (const Pose2D& p : taught.points())
+      taught_csv << p.x_m << ',' << p.y_m << ',' << p.heading_rad << '\n';
     std::ofstream(opt.out_dir / "metrics.json") << m.dump(2) << '\n';
     // The pictures people look at: top-down paths, lateral error along the route.
     TopDownPlotInput top;
@@ -499,9 +520,9 @@ Expected<SimSummary> runSimulation(const SimOptions& opt) {
     if (opt.person)
       for (const auto& p : world->person.path) top.anomalies.push_back({p.x_m, p.y_m});
     char title[160];
-    std::snprintf(title, sizeof title, "%s, seed %llu: %s, lateral RMS %.1f cm after convergence", world->name.c_str(),
-                  static_cast<unsigned long long>(opt.seed), completed ? "completed" : "NOT completed",
-                  100.0 * lat_rms);
+    std::snprintf(title, sizeof title, "%s, seed %llu: %s, lateral RMS %.1f cm after convergence",
+                  world->name.c_str(), static_cast<unsigned long long>(opt.seed),
+                  completed ? "completed" : "NOT completed", 100.0 * lat_rms);
     top.title = title;
     lateral.title = title;
     lateral.convergence_m = convergence ? *convergence : -1.0;

@@ -26,7 +26,8 @@ Expected<ImageReplayCamera> ImageReplayCamera::open(const std::vector<std::files
 Expected<ImageReplayCamera> ImageReplayCamera::openFolder(const std::filesystem::path& folder,
                                                           const rtos::Clock& clock, bool loop) {
   std::error_code ec;
-  if (!std::filesystem::is_directory(folder, ec)) return makeError("image replay: not a folder: " + folder.string());
+  if (!std::filesystem::is_directory(folder, ec))
+    return makeError("image replay: not a folder: " + folder.string());
   std::vector<std::filesystem::path> files;
   for (const auto& entry : std::filesystem::directory_iterator(folder, ec)) {
     const auto ext = entry.path().extension().string();
@@ -48,6 +49,8 @@ GrabStatus ImageReplayCamera::grab(CameraFrame& frame) {
   return GrabStatus::kOk;
 }
 
-std::string ImageReplayCamera::describe() const { return description_; }
+std::string ImageReplayCamera::describe() const {
+  return description_;
+}
 
 }  // namespace vigil::drivers

@@ -468,7 +468,8 @@ BatchRealFft::BatchRealFft(int n, BatchFftIsa isa) : n_(n), lanes_(4) {
     detail::BatchFftStage st{p, stride, m, twiddles_.size(), roots_.size()};
     for (int j = 0; j < m; ++j) {
       for (int k = 1; k < p; ++k) {
-        const double a = -two_pi * static_cast<double>(j) * static_cast<double>(k) / static_cast<double>(length);
+        const double a =
+            -two_pi * static_cast<double>(j) * static_cast<double>(k) / static_cast<double>(length);
         twiddles_.push_back(static_cast<float>(std::cos(a)));
         twiddles_.push_back(static_cast<float>(std::sin(a)));
       }
@@ -497,19 +498,21 @@ BatchRealFft::BatchRealFft(int n, BatchFftIsa isa) : n_(n), lanes_(4) {
   // each element 2 x 8 floats (also used, half-filled, by the 4-lane code),
   // aligned to 32 bytes for the vector loads and stores.
   constexpr std::size_t kAlignFloats = 32 / sizeof(float);
-  const std::size_t elements = 2 * static_cast<std::size_t>(half) + static_cast<std::size_t>(max_generic_radix_);
+  const std::size_t elements =
+      2 * static_cast<std::size_t>(half) + static_cast<std::size_t>(max_generic_radix_);
   scratch_.assign(elements * kElementFloats + kAlignFloats, 0.0f);
   void* start = scratch_.data();
   std::size_t space = scratch_.size() * sizeof(float);
-  if (std::align(32, elements * kElementFloats * sizeof(float), start, space) == nullptr) throw std::bad_alloc();
+  if (std::align(32, elements * kElementFloats * sizeof(float), start, space) == nullptr)
+    throw std::bad_alloc();
   scratch_offset_ = static_cast<std::size_t>(static_cast<float*>(start) - scratch_.data());
 }
 
 void BatchRealFft::forward(const float* in, std::size_t in_stride, int rows, float* out_re, float* out_im,
                            std::size_t out_stride) {
   if (rows <= 0) return;
-  const Plan plan{n_ / 2,          stages_.data(), stages_.size(), twiddles_.data(), roots_.data(),
-                  post_.data(),    zeros_.data(),  scratch_.data() + scratch_offset_};
+  const Plan plan{n_ / 2,        stages_.data(), stages_.size(), twiddles_.data(),
+                  roots_.data(), post_.data(),   zeros_.data(),  scratch_.data() + scratch_offset_};
 #if VIGIL_BATCH_FFT_AVX2
   if (lanes_ == 8) {
     forwardAvx2(plan, in, in_stride, rows, out_re, out_im, out_stride);

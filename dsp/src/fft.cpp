@@ -38,15 +38,19 @@ RealFft::RealFft(int n) : n_(n), impl_(std::make_unique<Impl>()) {
 }
 
 void RealFft::forward(const float* in, std::complex<float>* out) {
-  fftwf_execute_dft_r2c(impl_->forward, const_cast<float*>(in), reinterpret_cast<fftwf_complex*>(out));  // NOLINT
+  fftwf_execute_dft_r2c(impl_->forward, const_cast<float*>(in),
+                        reinterpret_cast<fftwf_complex*>(out));  // NOLINT
 }
 
 void RealFft::inverse(const std::complex<float>* in, float* out) {
   // c2r destroys its input: FFTW may overwrite `in`. Callers pass scratch.
-  fftwf_execute_dft_c2r(impl_->inverse, reinterpret_cast<fftwf_complex*>(const_cast<std::complex<float>*>(in)), out);  // NOLINT
+  fftwf_execute_dft_c2r(
+      impl_->inverse, reinterpret_cast<fftwf_complex*>(const_cast<std::complex<float>*>(in)), out);  // NOLINT
 }
 
-const char* RealFft::backendName() { return "fftw3f"; }
+const char* RealFft::backendName() {
+  return "fftw3f";
+}
 
 #else
 
@@ -107,12 +111,15 @@ void RealFft::inverse(const std::complex<float>* in, float* out) {
   const auto n = static_cast<std::size_t>(n_);
   const auto b = static_cast<std::size_t>(bins());
   for (std::size_t k = 0; k < b; ++k) impl_->scratch_in[k] = kiss_fft_cpx{in[k].real(), in[k].imag()};
-  for (std::size_t k = b; k < n; ++k) impl_->scratch_in[k] = kiss_fft_cpx{in[n - k].real(), -in[n - k].imag()};
+  for (std::size_t k = b; k < n; ++k)
+    impl_->scratch_in[k] = kiss_fft_cpx{in[n - k].real(), -in[n - k].imag()};
   kiss_fft(impl_->complex_inverse, impl_->scratch_in.data(), impl_->scratch_out.data());
   for (std::size_t i = 0; i < n; ++i) out[i] = impl_->scratch_out[i].r;
 }
 
-const char* RealFft::backendName() { return "kissfft"; }
+const char* RealFft::backendName() {
+  return "kissfft";
+}
 
 #endif
 

@@ -10,7 +10,9 @@ namespace vigil::dsp {
 
 namespace {
 
-std::size_t idx(int i) { return static_cast<std::size_t>(i); }
+std::size_t idx(int i) {
+  return static_cast<std::size_t>(i);
+}
 
 // Circular angular distance of column c from azimuth `centre_deg`, in degrees.
 double angularDistanceDeg(int column, int width, double centre_deg) {
@@ -65,8 +67,8 @@ Correlator::Correlator(int width, int height, IccMasks masks)
   for (int c = 0; c < width; ++c) {
     const bool in_strip = masks.operator_strip_deg > 0.0 &&
                           angularDistanceDeg(c, width, 180.0) <= masks.operator_strip_deg / 2.0;
-    const bool frontal = masks.frontal_fov_deg >= 360.0 ||
-                         angularDistanceDeg(c, width, 0.0) <= masks.frontal_fov_deg / 2.0;
+    const bool frontal =
+        masks.frontal_fov_deg >= 360.0 || angularDistanceDeg(c, width, 0.0) <= masks.frontal_fov_deg / 2.0;
     reference_mask_[idx(c)] = in_strip ? 0.0f : 1.0f;
     measurement_mask_[idx(c)] = (frontal && !in_strip) ? 1.0f : 0.0f;
     if (frontal && !in_strip) ++kept_columns_;
@@ -84,8 +86,8 @@ Correlator::Correlator(int width, int height, IccMasks masks)
   }
 }
 
-void Correlator::forwardRows(const cv::Mat& normalised, const std::vector<float>& mask, ReferenceSpectrum& out,
-                             bool conjugate) {
+void Correlator::forwardRows(const cv::Mat& normalised, const std::vector<float>& mask,
+                             ReferenceSpectrum& out, bool conjugate) {
   if (batch_fft_) {
     for (int r = 0; r < height_; ++r) {
       const float* in = normalised.ptr<float>(r);
@@ -139,8 +141,8 @@ void Correlator::correlate(const ReferenceSpectrum& reference, std::span<float> 
   fft_.inverse(spectrum_buffer_.data(), lambda.data());
   // Unnormalised inverse (factor W) and the sum over kept pixels: divide both
   // out so that lambda is the mean product of normalised pixels.
-  const float scale = 1.0f / (static_cast<float>(width_) * static_cast<float>(height_) *
-                              static_cast<float>(kept_columns_));
+  const float scale =
+      1.0f / (static_cast<float>(width_) * static_cast<float>(height_) * static_cast<float>(kept_columns_));
   for (float& v : lambda) v *= scale;
 }
 

@@ -179,8 +179,8 @@ double MarkovLocaliser::observationScore(std::span<const IccPeak> peaks, double 
                                          double orientation_tolerance_rad, double degrees_per_column) {
   // Paper §3.4: of a reference's local maxima, the one that agrees with the
   // current theta_delta estimate decides its score.
-  const IccPeak* peak = peakAgreeingWith(peaks, theta_delta_rad, degrees_per_column, orientation_tolerance_rad,
-                                         std::numeric_limits<double>::infinity());
+  const IccPeak* peak = peakAgreeingWith(peaks, theta_delta_rad, degrees_per_column,
+                                         orientation_tolerance_rad, std::numeric_limits<double>::infinity());
   // A correlation below zero is no evidence at all, not negative evidence.
   return peak != nullptr ? std::max(peak->score, 0.0) : 0.0;
 }
@@ -195,7 +195,8 @@ bool MarkovLocaliser::observe(std::span<const ReferenceObservation> observations
     if (m == params_.max_observations) break;
     if (o.reference_index < 0 || o.reference_index >= n_refs) continue;
     const double d = route_->referenceDistance(o.reference_index);
-    const double s = observationScore(o.peaks, theta_delta_rad, params_.orientation_tolerance_rad, params_.degrees_per_column);
+    const double s = observationScore(o.peaks, theta_delta_rad, params_.orientation_tolerance_rad,
+                                      params_.degrees_per_column);
     int i = m;
     while (i > 0 && obs_distance_m_[at(i - 1)] > d) {
       obs_distance_m_[at(i)] = obs_distance_m_[at(i - 1)];

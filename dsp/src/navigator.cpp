@@ -5,11 +5,12 @@
 #include <numbers>
 #include <stdexcept>
 
-
 namespace vigil::dsp {
 
 namespace {
-std::size_t idx(int i) { return static_cast<std::size_t>(i); }
+std::size_t idx(int i) {
+  return static_cast<std::size_t>(i);
+}
 constexpr double kRadPerDeg = std::numbers::pi / 180.0;
 }  // namespace
 
@@ -21,11 +22,12 @@ Navigator::Navigator(const RouteGeometry& route, const Unwarper& unwarper, Navig
       degrees_per_column_(360.0 / unwarper.spec().width),
       normaliser_(width_, height_, params.normalise),
       correlator_(width_, height_, params.masks),
-      markov_(route, [&] {
-        MarkovParams m = params.markov;
-        m.degrees_per_column = 360.0 / unwarper.spec().width;
-        return m;
-      }()),
+      markov_(route,
+              [&] {
+                MarkovParams m = params.markov;
+                m.degrees_per_column = 360.0 / unwarper.spec().width;
+                return m;
+              }()),
       kalman_([&] {
         OrientationKalmanParams k = params.kalman;
         k.degrees_per_column = 360.0 / unwarper.spec().width;
@@ -93,8 +95,8 @@ std::size_t Navigator::refinedPeaksNear(int slot, double centre_rad, std::span<I
   // (paper §3.5; the same rule as the Markov filter's); only that one needs
   // the (costlier) refinement.
   const IccPeak* chosen =
-      peakAgreeingWith(std::span<const IccPeak>(s.peaks.data(), s.peak_count), centre_rad, degrees_per_column_,
-                       params_.markov.orientation_tolerance_rad,
+      peakAgreeingWith(std::span<const IccPeak>(s.peaks.data(), s.peak_count), centre_rad,
+                       degrees_per_column_, params_.markov.orientation_tolerance_rad,
                        params_.kalman.search_half_width_rad + 2.0 * degrees_per_column_ * kRadPerDeg);
   if (chosen == nullptr) return 0;
   out[0] = correlator_.refinePeak(*chosen, spectrum);
@@ -112,8 +114,8 @@ const NavigationState& Navigator::stepPanorama(const cv::Mat& grey_panorama, con
   // its reference heading change includes the filter's jumps (algorithms.md §4).
   const double d_before = previous_distance_m_;
   markov_.predict(odometry.distance_m);
-  const double theta_prior =
-      kalman_.theta_rad() + odometry.heading_rad - route_->headingChange(d_before, d_before + odometry.distance_m);
+  const double theta_prior = kalman_.theta_rad() + odometry.heading_rad -
+                             route_->headingChange(d_before, d_before + odometry.distance_m);
 
   // ICC against the reference window around the predicted position.
   const ReferenceWindow window = markov_.referenceWindow();
@@ -133,8 +135,9 @@ const NavigationState& Navigator::stepPanorama(const cv::Mat& grey_panorama, con
     const int s = slot_count_++;
     Slot& slot = slots_[idx(s)];
     slot.reference_index = r;
-    correlator_.correlate(*spectrum, lambda_,
-                          std::span(spectra_.data() + idx(s) * idx(correlator_.bins()), idx(correlator_.bins())));
+    correlator_.correlate(
+        *spectrum, lambda_,
+        std::span(spectra_.data() + idx(s) * idx(correlator_.bins()), idx(correlator_.bins())));
     slot.peak_count = findPeaks(lambda_, params_.peak_floor, slot.peaks);
     if (slot.peak_count > 0) best_score = std::max(best_score, slot.peaks[0].score);
     const double heading_offset_rad =
@@ -148,8 +151,8 @@ const NavigationState& Navigator::stepPanorama(const cv::Mat& grey_panorama, con
         ReferenceObservation{r, std::span<const IccPeak>(slot.peaks_at_estimate.data(), slot.peak_count)};
   }
 
-  const bool observed =
-      markov_.observe(std::span<const ReferenceObservation>(observations_.data(), idx(slot_count_)), theta_prior);
+  const bool observed = markov_.observe(
+      std::span<const ReferenceObservation>(observations_.data(), idx(slot_count_)), theta_prior);
   const MarkovEstimate estimate = markov_.estimate();
 
   // Eq. 3 between successive estimated positions.
@@ -157,11 +160,12 @@ const NavigationState& Navigator::stepPanorama(const cv::Mat& grey_panorama, con
                   std::abs(odometry.distance_m));
   std::array<IccPeak, kMaxPeaks> behind{};
   std::array<IccPeak, kMaxPeaks> front{};
-  const std::size_t n_behind = refinedPeaksNear(findSlot(estimate.bracket.behind), kalman_.theta_rad(), behind);
+  const std::size_t n_behind =
+      refinedPeaksNear(findSlot(estimate.bracket.behind), kalman_.theta_rad(), behind);
   const std::size_t n_front = refinedPeaksNear(findSlot(estimate.bracket.front), kalman_.theta_rad(), front);
   const KalmanUpdateResult kalman_result =
-      kalman_.update(std::span<const IccPeak>(behind.data(), n_behind), std::span<const IccPeak>(front.data(), n_front),
-                     estimate.bracket.fraction);
+      kalman_.update(std::span<const IccPeak>(behind.data(), n_behind),
+                     std::span<const IccPeak>(front.data(), n_front), estimate.bracket.fraction);
 
   // The filter piles the mass that predicts past the last state onto it, and
   // the estimate (a mean within +-0.5 m) then sits a few cm short of it: the

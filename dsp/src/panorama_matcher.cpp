@@ -22,7 +22,8 @@ std::size_t PanoramaMatcher::match(const cv::Mat& grey, std::span<IccPeak> peaks
   for (std::size_t i = 0; i < n; ++i) peaks[i] = correlator_.refinePeak(peaks[i]);
   // Refinement can reorder close peaks.
   for (std::size_t i = 1; i < n; ++i)
-    for (std::size_t j = i; j > 0 && peaks[j - 1].score < peaks[j].score; --j) std::swap(peaks[j - 1], peaks[j]);
+    for (std::size_t j = i; j > 0 && peaks[j - 1].score < peaks[j].score; --j)
+      std::swap(peaks[j - 1], peaks[j]);
   return n;
 }
 

@@ -8,7 +8,9 @@
 namespace vigil::dsp {
 
 namespace {
-std::size_t idx(int i) { return static_cast<std::size_t>(i); }
+std::size_t idx(int i) {
+  return static_cast<std::size_t>(i);
+}
 }  // namespace
 
 PatchNormaliser::PatchNormaliser(int width, int height, PatchNormaliseParams params)
@@ -19,7 +21,8 @@ PatchNormaliser::PatchNormaliser(int width, int height, PatchNormaliseParams par
   if (width < params.window || height < 1)
     throw std::invalid_argument("patch normalisation: image " + std::to_string(width) + "x" +
                                 std::to_string(height) + " is smaller than the window");
-  if (!(params.sigma_floor > 0.0f)) throw std::invalid_argument("patch normalisation: sigma_floor must be > 0");
+  if (!(params.sigma_floor > 0.0f))
+    throw std::invalid_argument("patch normalisation: sigma_floor must be > 0");
   const std::size_t padded = idx(width + 2 * half_);
   column_sum_.assign(padded, 0);
   column_sum_sq_.assign(padded, 0);

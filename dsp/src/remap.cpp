@@ -18,7 +18,9 @@ namespace {
 constexpr int kFracBits = 7;  // 1/128 pixel: finer than the 1/32 of cv::remap's INTER_BITS
 constexpr int kOne = 1 << kFracBits;
 constexpr int kWeightShift = 2 * kFracBits;  // the four weights sum to 2^14
-std::size_t idx(int i) { return static_cast<std::size_t>(i); }
+std::size_t idx(int i) {
+  return static_cast<std::size_t>(i);
+}
 
 // One output of the fused luma table: the dot product of the 16 bytes at
 // p[0..8) and p[step..step+8) with 16 int16 weights (2^15 = 1).
@@ -28,8 +30,9 @@ inline std::uint8_t lumaDot(const std::uint8_t* p, std::size_t step, const std::
   const __m128i zero = _mm_setzero_si128();
   const __m128i top = _mm_unpacklo_epi8(_mm_loadl_epi64(reinterpret_cast<const __m128i*>(p)), zero);
   const __m128i bottom = _mm_unpacklo_epi8(_mm_loadl_epi64(reinterpret_cast<const __m128i*>(p + step)), zero);
-  __m128i acc = _mm_add_epi32(_mm_madd_epi16(top, _mm_loadu_si128(reinterpret_cast<const __m128i*>(w))),
-                              _mm_madd_epi16(bottom, _mm_loadu_si128(reinterpret_cast<const __m128i*>(w + 8))));
+  __m128i acc =
+      _mm_add_epi32(_mm_madd_epi16(top, _mm_loadu_si128(reinterpret_cast<const __m128i*>(w))),
+                    _mm_madd_epi16(bottom, _mm_loadu_si128(reinterpret_cast<const __m128i*>(w + 8))));
   acc = _mm_add_epi32(acc, _mm_shuffle_epi32(acc, 0x4E));
   acc = _mm_add_epi32(acc, _mm_shuffle_epi32(acc, 0xB1));
   sum = _mm_cvtsi128_si32(acc);
@@ -51,7 +54,8 @@ inline std::uint8_t lumaDot(const std::uint8_t* p, std::size_t step, const std::
 
 }  // namespace
 
-BilinearRemap::BilinearRemap(const cv::Mat& map_x, const cv::Mat& map_y, cv::Size source_size, int source_channels)
+BilinearRemap::BilinearRemap(const cv::Mat& map_x, const cv::Mat& map_y, cv::Size source_size,
+                             int source_channels)
     : output_size_(map_x.size()), source_size_(source_size), channels_(source_channels) {
   if (map_x.type() != CV_32FC1 || map_y.type() != CV_32FC1 || map_x.size() != map_y.size())
     throw std::invalid_argument("BilinearRemap: maps must be CV_32FC1 of one size");
@@ -77,10 +81,22 @@ BilinearRemap::BilinearRemap(const cv::Mat& map_x, const cv::Mat& map_y, cv::Siz
       int fy = static_cast<int>(std::lround((y - yi) * kOne));
       // Keep both taps inside: the last column/row is sampled as the right/
       // bottom tap of its neighbour with full weight.
-      if (fx == kOne) { ++xi; fx = 0; }
-      if (fy == kOne) { ++yi; fy = 0; }
-      if (xi >= source_size.width - 1) { xi = source_size.width - 2; fx = kOne; }
-      if (yi >= source_size.height - 1) { yi = source_size.height - 2; fy = kOne; }
+      if (fx == kOne) {
+        ++xi;
+        fx = 0;
+      }
+      if (fy == kOne) {
+        ++yi;
+        fy = 0;
+      }
+      if (xi >= source_size.width - 1) {
+        xi = source_size.width - 2;
+        fx = kOne;
+      }
+      if (yi >= source_size.height - 1) {
+        yi = source_size.height - 2;
+        fy = kOne;
+      }
       offsets_[i] = static_cast<std::int32_t>(idx(yi) * source_step_ + idx(xi) * idx(source_channels));
       fractions_[i] = static_cast<std::uint16_t>(fx | (fy << 8));
     }

@@ -22,8 +22,7 @@ void MonotonicClock::sleepUntil(TimeNs deadline) {
 
 void ManualClock::sleepUntil(TimeNs deadline) {
   TimeNs current = now_.load(std::memory_order_acquire);
-  while (current < deadline &&
-         !now_.compare_exchange_weak(current, deadline, std::memory_order_acq_rel)) {
+  while (current < deadline && !now_.compare_exchange_weak(current, deadline, std::memory_order_acq_rel)) {
   }
 }
 

@@ -45,8 +45,12 @@ void batchFft(benchmark::State& state, BatchFftIsa isa) {
   state.SetItemsProcessed(state.iterations() * height);
 }
 
-void BM_BatchRealFft(benchmark::State& state) { batchFft(state, BatchFftIsa::Auto); }
-void BM_BatchRealFftBaseline(benchmark::State& state) { batchFft(state, BatchFftIsa::Baseline); }
+void BM_BatchRealFft(benchmark::State& state) {
+  batchFft(state, BatchFftIsa::Auto);
+}
+void BM_BatchRealFftBaseline(benchmark::State& state) {
+  batchFft(state, BatchFftIsa::Baseline);
+}
 
 void BM_RealFftRowByRow(benchmark::State& state) {
   const auto width = static_cast<int>(state.range(0));

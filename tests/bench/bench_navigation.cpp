@@ -57,8 +57,13 @@ cv::Mat syntheticRawFrame(unsigned seed) {
 }
 
 CatadioptricModel benchMirror() {
-  return {.cx_px = 320.0, .cy_px = 240.0, .r_inner_px = 45.0, .r_outer_px = 230.0, .elevation_inner_deg = -50.0,
-          .elevation_outer_deg = 30.0, .radius_poly = {}};
+  return {.cx_px = 320.0,
+          .cy_px = 240.0,
+          .r_inner_px = 45.0,
+          .r_outer_px = 230.0,
+          .elevation_inner_deg = -50.0,
+          .elevation_outer_deg = 30.0,
+          .radius_poly = {}};
 }
 
 PanoramaSpec panoramaSpec(int w, int h) {
@@ -326,7 +331,10 @@ BENCHMARK(BM_StageIccMeasurementOnly)->Args({360, 64})->Args({720, 128})->Unit(b
 BENCHMARK(BM_NavigationStep)->Args({360, 64})->Args({720, 128})->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_NavigationStepBaselineOpenCV)->Args({360, 64})->Args({720, 128})->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_StageUnwarpLumaTable)->Args({360, 64})->Args({720, 128})->Unit(benchmark::kMicrosecond);
-BENCHMARK(BM_StageUnwarpCvRemapColourThenGrey)->Args({360, 64})->Args({720, 128})->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_StageUnwarpCvRemapColourThenGrey)
+    ->Args({360, 64})
+    ->Args({720, 128})
+    ->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_StagePatchNormalise)->Args({360, 64})->Args({720, 128})->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_StageIcc11)->Args({360, 64})->Args({720, 128})->Unit(benchmark::kMicrosecond);
 

@@ -28,7 +28,9 @@ sim::World load(const char* name) {
 }
 
 // state.range(0): 0 = lab, 1 = office, 2 = corridor.
-const char* worldName(std::int64_t i) { return i == 0 ? "lab" : (i == 1 ? "office" : "corridor"); }
+const char* worldName(std::int64_t i) {
+  return i == 0 ? "lab" : (i == 1 ? "office" : "corridor");
+}
 
 void run(benchmark::State& state, sim::Scenario scenario) {
   cv::setNumThreads(1);
@@ -53,7 +55,9 @@ void BM_RenderRaw_NoEffects(benchmark::State& state) {
 }
 BENCHMARK(BM_RenderRaw_NoEffects)->DenseRange(0, 2)->Unit(benchmark::kMillisecond);
 
-void BM_RenderRaw_DefaultEffects(benchmark::State& state) { run(state, sim::Scenario{}); }
+void BM_RenderRaw_DefaultEffects(benchmark::State& state) {
+  run(state, sim::Scenario{});
+}
 BENCHMARK(BM_RenderRaw_DefaultEffects)->DenseRange(0, 2)->Unit(benchmark::kMillisecond);
 
 void BM_RenderRaw_EffectsAndJpeg(benchmark::State& state) {

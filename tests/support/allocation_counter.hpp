@@ -43,7 +43,9 @@ extern "C" int __sanitizer_install_malloc_and_free_hooks(  // NOLINT(bugprone-re
     void (*malloc_hook)(const volatile void*, std::size_t), void (*free_hook)(const volatile void*));
 
 namespace vigil::test {
-inline void asanMallocHook(const volatile void* /*ptr*/, std::size_t /*size*/) { noteAllocation(); }
+inline void asanMallocHook(const volatile void* /*ptr*/, std::size_t /*size*/) {
+  noteAllocation();
+}
 inline void asanFreeHook(const volatile void* /*ptr*/) {}
 // Installed before main() by a static initialiser.
 inline const bool g_hooks_installed = [] {
@@ -59,11 +61,11 @@ inline const bool g_hooks_installed = [] {
 // definitions must match.
 
 extern "C" {
-void* __libc_malloc(std::size_t size);             // NOLINT(bugprone-reserved-identifier)
-void* __libc_calloc(std::size_t n, std::size_t size);  // NOLINT(bugprone-reserved-identifier)
-void* __libc_realloc(void* ptr, std::size_t size); // NOLINT(bugprone-reserved-identifier)
+void* __libc_malloc(std::size_t size);                           // NOLINT(bugprone-reserved-identifier)
+void* __libc_calloc(std::size_t n, std::size_t size);            // NOLINT(bugprone-reserved-identifier)
+void* __libc_realloc(void* ptr, std::size_t size);               // NOLINT(bugprone-reserved-identifier)
 void* __libc_memalign(std::size_t alignment, std::size_t size);  // NOLINT(bugprone-reserved-identifier)
-void __libc_free(void* ptr);                       // NOLINT(bugprone-reserved-identifier)
+void __libc_free(void* ptr);                                     // NOLINT(bugprone-reserved-identifier)
 
 void* malloc(std::size_t size) noexcept {
   vigil::test::noteAllocation();
@@ -77,7 +79,9 @@ void* realloc(void* ptr, std::size_t size) noexcept {
   vigil::test::noteAllocation();
   return __libc_realloc(ptr, size);
 }
-void free(void* ptr) noexcept { __libc_free(ptr); }
+void free(void* ptr) noexcept {
+  __libc_free(ptr);
+}
 void* memalign(std::size_t alignment, std::size_t size) noexcept {
   vigil::test::noteAllocation();
   return __libc_memalign(alignment, size);

@@ -1,7 +1,7 @@
 #pragma once
 // Locating the optional real test data in ../shared/data.
-#include <cstdlib>
 #include <unistd.h>
+#include <cstdlib>
 
 #include <filesystem>
 #include <optional>
@@ -36,7 +36,8 @@ inline std::filesystem::path scratchDir(const std::string& name) {
   // Per build tree and per process: the dev and release trees run the same
   // tests at once, and ctest -j runs tests of one executable in parallel.
   const char* env = std::getenv("VIGIL_TEST_TMP");
-  const std::filesystem::path base = env != nullptr ? std::filesystem::path(env) : std::filesystem::path(VIGIL_TEST_SCRATCH);
+  const std::filesystem::path base =
+      env != nullptr ? std::filesystem::path(env) : std::filesystem::path(VIGIL_TEST_SCRATCH);
   auto p = base / (std::to_string(::getpid()) + "-" + name);
   std::filesystem::remove_all(p);
   std::filesystem::create_directories(p);
@@ -46,7 +47,7 @@ inline std::filesystem::path scratchDir(const std::string& name) {
 }  // namespace vigil::test
 
 // Skips the current test when the named shared data is absent.
-#define VIGIL_REQUIRE_SHARED_DATA(var, sub)                                      \
-  auto var##_opt = ::vigil::test::sharedData(sub);                               \
-  if (!var##_opt) GTEST_SKIP() << "shared data '" << (sub) << "' not present";   \
+#define VIGIL_REQUIRE_SHARED_DATA(var, sub)                                    \
+  auto var##_opt = ::vigil::test::sharedData(sub);                             \
+  if (!var##_opt) GTEST_SKIP() << "shared data '" << (sub) << "' not present"; \
   const std::filesystem::path var = *var##_opt

@@ -91,15 +91,15 @@ TEST_P(BatchRealFftSizes, MatchesDirectDft) {
 }
 
 // n/2 = 4, 8, 10, 12, 15, 180, 360, 512, 45, 7 (radix 7 = generic), and 2, 6 (single stages), 22 (radix 11).
-INSTANTIATE_TEST_SUITE_P(
-    SizesRowsAndWidths, BatchRealFftSizes,
-    ::testing::Combine(::testing::Values(8, 16, 20, 24, 30, 360, 720, 1024, 90, 14, 4, 12, 44),
-                       ::testing::Values(1, 3, 4, 5, 8, 9, 64),
-                       ::testing::Values(BatchFftIsa::Auto, BatchFftIsa::Baseline)));
+INSTANTIATE_TEST_SUITE_P(SizesRowsAndWidths, BatchRealFftSizes,
+                         ::testing::Combine(::testing::Values(8, 16, 20, 24, 30, 360, 720, 1024, 90, 14, 4,
+                                                              12, 44),
+                                            ::testing::Values(1, 3, 4, 5, 8, 9, 64),
+                                            ::testing::Values(BatchFftIsa::Auto, BatchFftIsa::Baseline)));
 
 TEST(BatchRealFft, StridedInputAndOutput) {
   const int n = 360;
-  const int rows = 11;  // a partial last batch in both widths
+  const int rows = 11;                 // a partial last batch in both widths
   const std::size_t in_stride = 377;   // not a multiple of the vector width either
   const std::size_t out_stride = 203;  // > bins() = 181
   const std::vector<float> x = randomRows(rows, in_stride, 7u);
@@ -143,8 +143,10 @@ TEST(BatchRealFft, EqualsRealFftKissfft) {
       for (const auto& c : spectrum) scale += std::norm(std::complex<double>(c));
       scale = std::sqrt(scale / static_cast<double>(bins));
       for (std::size_t k = 0; k < bins; ++k) {
-        ASSERT_NEAR(re[off * bins + k], spectrum[k].real(), 1e-5 * scale) << "n " << n << " row " << r << " k " << k;
-        ASSERT_NEAR(im[off * bins + k], spectrum[k].imag(), 1e-5 * scale) << "n " << n << " row " << r << " k " << k;
+        ASSERT_NEAR(re[off * bins + k], spectrum[k].real(), 1e-5 * scale)
+            << "n " << n << " row " << r << " k " << k;
+        ASSERT_NEAR(im[off * bins + k], spectrum[k].imag(), 1e-5 * scale)
+            << "n " << n << " row " << r << " k " << k;
       }
     }
   }

@@ -14,8 +14,15 @@ using vigil::dsp::radiusAtElevation;
 using vigil::dsp::validate;
 
 CatadioptricModel mirror() {
-  return {.cx_px = 400.0, .cy_px = 300.0, .r_inner_px = 40.0, .r_outer_px = 240.0, .elevation_inner_deg = -60.0,
-          .elevation_outer_deg = 40.0, .radius_poly = {}, .forward_angle_deg = 90.0, .flip = false};
+  return {.cx_px = 400.0,
+          .cy_px = 300.0,
+          .r_inner_px = 40.0,
+          .r_outer_px = 240.0,
+          .elevation_inner_deg = -60.0,
+          .elevation_outer_deg = 40.0,
+          .radius_poly = {},
+          .forward_angle_deg = 90.0,
+          .flip = false};
 }
 
 TEST(CameraModel, LinearRadiusLawPinnedAtTheRingEdges) {

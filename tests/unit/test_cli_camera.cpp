@@ -24,7 +24,9 @@ namespace fs = std::filesystem;
 using vigil::test::expectBadInput;
 using vigil::test::RunResult;
 
-RunResult vigil(const std::string& args, const fs::path& dir) { return vigil::test::runVigil(args, dir); }
+RunResult vigil(const std::string& args, const fs::path& dir) {
+  return vigil::test::runVigil(args, dir);
+}
 
 class CliCamera : public ::testing::Test {
  protected:

@@ -35,7 +35,9 @@ cv::Mat roll(const cv::Mat& image, int k) {
 }
 
 // Angular difference in degrees, wrapped to [-180, 180).
-double angleDiff(double a, double b) { return std::remainder(a - b, 360.0); }
+double angleDiff(double a, double b) {
+  return std::remainder(a - b, 360.0);
+}
 
 // A textured colour panorama: smoothed noise, like indoor clutter at 1 deg/column.
 cv::Mat texturedPanorama(int width, int height) {
@@ -85,7 +87,8 @@ TEST_F(CliIcc, GreyAndColourInputsAgree) {
   const cv::Mat ref = texturedPanorama(360, 64);
   cv::Mat ref_grey;
   cv::cvtColor(ref, ref_grey, cv::COLOR_BGR2GRAY);
-  const auto colour = icc("--ref '" + write("ref.png", ref) + "' --live '" + write("live.png", roll(ref, 25)) + "'");
+  const auto colour =
+      icc("--ref '" + write("ref.png", ref) + "' --live '" + write("live.png", roll(ref, 25)) + "'");
   const auto grey = icc("--ref '" + write("ref_grey.png", ref_grey) + "' --live '" +
                         write("live_grey.png", roll(ref_grey, 25)) + "'");
   EXPECT_NEAR(colour["shift_deg"].get<double>(), 25.0, 0.05);
@@ -126,7 +129,8 @@ TEST_F(CliIcc, RotatedRawImageGivesTheRotationAngle) {
     cv::warpAffine(raw, rotated, cv::getRotationMatrix2D(centre, alpha, 1.0), raw.size(), cv::INTER_LINEAR,
                    cv::BORDER_CONSTANT, cv::Scalar::all(0));
     const std::string live_path = write("live.png", rotated);
-    const auto j = icc("--camera '" + camera.string() + "' --ref '" + ref_path + "' --live '" + live_path + "'");
+    const auto j =
+        icc("--camera '" + camera.string() + "' --ref '" + ref_path + "' --live '" + live_path + "'");
     ASSERT_TRUE(j.contains("shift_deg")) << alpha;
     const double error = angleDiff(j["shift_deg"].get<double>(), -alpha);
     EXPECT_LE(std::abs(error), 0.5) << "alpha " << alpha << " deg: shift " << j["shift_deg"];
@@ -138,7 +142,8 @@ TEST_F(CliIcc, RotatedRawImageGivesTheRotationAngle) {
 TEST_F(CliIcc, BadInputExitsTwoWithOneLine) {
   const std::string a = write("a.png", texturedPanorama(360, 64));
   const std::string b = write("b.png", texturedPanorama(180, 64));
-  const std::string camera = (fs::path(VIGIL_SOURCE_DIR) / "config/cameras/catadioptric-example.toml").string();
+  const std::string camera =
+      (fs::path(VIGIL_SOURCE_DIR) / "config/cameras/catadioptric-example.toml").string();
   std::ofstream(dir_ / "empty.png").close();
   const std::string empty = (dir_ / "empty.png").string();
   expectBadInput(runVigil("icc --ref '" + a + "' --live '" + (dir_ / "missing.png").string() + "'", dir_),
@@ -150,13 +155,16 @@ TEST_F(CliIcc, BadInputExitsTwoWithOneLine) {
   expectBadInput(runVigil("icc --ref '" + a + "' --live '" + a + "' --bogus", dir_), "--bogus");
   expectBadInput(runVigil("icc --live '" + a + "'", dir_), "--ref");
   // The camera file is for 1280x960 images.
-  expectBadInput(runVigil("icc --camera '" + camera + "' --ref '" + a + "' --live '" + a + "'", dir_), "1280x960");
+  expectBadInput(runVigil("icc --camera '" + camera + "' --ref '" + a + "' --live '" + a + "'", dir_),
+                 "1280x960");
   expectBadInput(
-      runVigil("icc --camera '" + (dir_ / "none.toml").string() + "' --ref '" + a + "' --live '" + a + "'", dir_),
+      runVigil("icc --camera '" + (dir_ / "none.toml").string() + "' --ref '" + a + "' --live '" + a + "'",
+               dir_),
       "none.toml");
   std::ofstream(dir_ / "bad.toml") << "[camera]\nmodel = \"fisheye\"\n";
   expectBadInput(
-      runVigil("icc --camera '" + (dir_ / "bad.toml").string() + "' --ref '" + a + "' --live '" + a + "'", dir_),
+      runVigil("icc --camera '" + (dir_ / "bad.toml").string() + "' --ref '" + a + "' --live '" + a + "'",
+               dir_),
       "bad.toml");
 }
 

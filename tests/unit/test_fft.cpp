@@ -52,6 +52,8 @@ TEST_P(RealFftSizes, ForwardMatchesDirectDftAndInverseRoundTrips) {
 
 INSTANTIATE_TEST_SUITE_P(NavigationAndOddSizes, RealFftSizes, ::testing::Values(8, 360, 720, 1024, 361, 45));
 
-TEST(RealFft, RejectsTooShort) { EXPECT_THROW(RealFft(1), std::invalid_argument); }
+TEST(RealFft, RejectsTooShort) {
+  EXPECT_THROW(RealFft(1), std::invalid_argument);
+}
 
 }  // namespace

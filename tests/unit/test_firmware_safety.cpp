@@ -86,8 +86,9 @@ struct Rig {
     params.camera.image_width = 640;
     params.camera.image_height = 480;
     params.camera.panorama = {360, 64, 25.0, -45.0};
-    params.route_file = vigil::test::scratchDir(::testing::UnitTest::GetInstance()->current_test_info()->name()) /
-                        "route.vgr";
+    params.route_file =
+        vigil::test::scratchDir(::testing::UnitTest::GetInstance()->current_test_info()->name()) /
+        "route.vgr";
     auto fw = Firmware::create(params, {&camera, &link, &pad});
     EXPECT_TRUE(fw) << (fw ? "" : fw.error().message);
     firmware = std::move(*fw);
@@ -184,7 +185,8 @@ TEST(FirmwareSafety, ReleasedDeadmanStopsWithinOneControlPeriod) {
   EXPECT_LE(rig.link.lastCommand().stamp_ns, 3000 * kNsPerMs + rig.control_period);
   rig.runFor(2000 * kNsPerMs);
   EXPECT_NEAR(rig.base.trueLinearMps(), 0.0, 1e-9);
-  EXPECT_EQ(rig.firmware->state(), MissionState::kTeach) << "releasing the deadman pauses teaching, it is no fault";
+  EXPECT_EQ(rig.firmware->state(), MissionState::kTeach)
+      << "releasing the deadman pauses teaching, it is no fault";
 }
 
 TEST(FirmwareSafety, PatrolRefusesWithoutARouteAndSaysWhy) {
@@ -192,7 +194,8 @@ TEST(FirmwareSafety, PatrolRefusesWithoutARouteAndSaysWhy) {
   rig.runFor(500 * kNsPerMs);
   rig.firmware->press(MissionInput::kPatrolButton, rig.clock.now());
   EXPECT_EQ(rig.firmware->state(), MissionState::kIdle);
-  EXPECT_NE(rig.firmware->patrolRefusal().find("route.vgr"), std::string::npos) << "[" << rig.firmware->patrolRefusal() << "]";
+  EXPECT_NE(rig.firmware->patrolRefusal().find("route.vgr"), std::string::npos)
+      << "[" << rig.firmware->patrolRefusal() << "]";
 }
 
 }  // namespace

@@ -72,10 +72,12 @@ TEST(Mission, LoopPatrolRestartsAtTheEnd) {
 }
 
 TEST(Mission, FaultStopsFromAnyStateAndNeedsAButtonAfterItClears) {
-  for (MissionState start : {MissionState::kIdle, MissionState::kTeach, MissionState::kPatrol, MissionState::kAlarm}) {
+  for (MissionState start :
+       {MissionState::kIdle, MissionState::kTeach, MissionState::kPatrol, MissionState::kAlarm}) {
     MissionStateMachine m;
     if (start == MissionState::kTeach) m.handle(MissionInput::kTeachButton, 0, false);
-    if (start == MissionState::kPatrol || start == MissionState::kAlarm) m.handle(MissionInput::kPatrolButton, 0, true);
+    if (start == MissionState::kPatrol || start == MissionState::kAlarm)
+      m.handle(MissionInput::kPatrolButton, 0, true);
     if (start == MissionState::kAlarm) m.handle(MissionInput::kAnomalyAlarm, 0, true);
     ASSERT_EQ(m.state(), start);
     auto t = m.handle(MissionInput::kFault, 10, true, MissionDetail::of("camera silent 212 ms"));

@@ -66,7 +66,9 @@ TEST_F(SimScenario, CorridorFromTheWorstStart) {
   expectFollowsTheRoute(run(world("corridor", 4), "corridor"), 6.0, 0.05);
 }
 
-TEST_F(SimScenario, LabFromTheWorstStart) { expectFollowsTheRoute(run(world("lab", 5), "lab"), 10.0, 0.05); }
+TEST_F(SimScenario, LabFromTheWorstStart) {
+  expectFollowsTheRoute(run(world("lab", 5), "lab"), 10.0, 0.05);
+}
 
 TEST_F(SimScenario, OfficeFromTheWorstStart) {
   expectFollowsTheRoute(run(world("office", 6), "office"), 10.0, 0.05);

@@ -13,10 +13,10 @@
 
 namespace sim = vigil::drivers::sim;
 
-#define EXPECT_CONTAINS(text, part)                                              \
-  do {                                                                           \
-    const std::string vigil_text_ = (text);                                      \
-    EXPECT_NE(vigil_text_.find(part), std::string::npos) << vigil_text_;         \
+#define EXPECT_CONTAINS(text, part)                                      \
+  do {                                                                   \
+    const std::string vigil_text_ = (text);                              \
+    EXPECT_NE(vigil_text_.find(part), std::string::npos) << vigil_text_; \
   } while (0)
 
 namespace {
@@ -85,7 +85,7 @@ TEST(SimWorldGeometry, FootprintDistances) {
   box.size_y_m = 1.0;
   EXPECT_NEAR(sim::footprintDistance(box, {-3, 1.5}, {3, 1.5}), 1.0, 1e-9);
   EXPECT_EQ(sim::footprintDistance(box, {-3, 0}, {3, 0}), 0.0);  // straight through
-  box.yaw_rad = std::numbers::pi / 2;                             // now 1 m wide in x, 2 m in y
+  box.yaw_rad = std::numbers::pi / 2;                            // now 1 m wide in x, 2 m in y
   EXPECT_NEAR(sim::footprintDistance(box, {1.5, -3}, {1.5, 3}), 1.0, 1e-9);
   sim::Shape cyl;
   cyl.kind = sim::ShapeKind::kCylinder;
@@ -117,17 +117,17 @@ class BadWorld : public ::testing::Test {
   // A valid world; `extra` goes before [route], `route` replaces the route.
   std::string write(const std::string& extra, const std::string& route = "") {
     std::string s =
-        "[world]\n"                                                // 1
-        "name = \"bad\"\n"                                         // 2
-        "ceiling_height_m = 2.5\n"                                 // 3
-        "floor = { texture = \"t\", scale_m = 1.0 }\n"             // 4
-        "ceiling = { texture = \"t\", scale_m = 1.0 }\n"           // 5
-        "[[box]]\n"                                                // 6
-        "name = \"desk-2\"\n"                                      // 7
-        "centre = [3.0, 3.0]\n"                                    // 8
-        "size = [1.0, 1.0]\n"                                      // 9
-        "z = [0.0, 0.75]\n"                                        // 10
-        "texture = \"t\"\n";                                       // 11
+        "[world]\n"                                       // 1
+        "name = \"bad\"\n"                                // 2
+        "ceiling_height_m = 2.5\n"                        // 3
+        "floor = { texture = \"t\", scale_m = 1.0 }\n"    // 4
+        "ceiling = { texture = \"t\", scale_m = 1.0 }\n"  // 5
+        "[[box]]\n"                                       // 6
+        "name = \"desk-2\"\n"                             // 7
+        "centre = [3.0, 3.0]\n"                           // 8
+        "size = [1.0, 1.0]\n"                             // 9
+        "z = [0.0, 0.75]\n"                               // 10
+        "texture = \"t\"\n";                              // 11
     s += extra;
     s += route.empty() ? "[route]\nwaypoints = [\n  [1.0, 1.0],\n  [5.0, 1.0],\n  [5.0, 5.0],\n]\n" : route;
     s += "[anomalies.suitcase]\ncentre = [4.0, 1.5]\ntexture = \"t\"\n"
@@ -155,18 +155,24 @@ TEST_F(BadWorld, UnknownKey) {
 }
 
 TEST_F(BadWorld, MissingTexture) {
-  EXPECT_CONTAINS(error("[[cylinder]]\nname = \"p\"\ncentre = [8, 8]\nradius_m = 0.2\ntexture = \"nope\"\n"), "bad.toml:16: cylinder[0].texture: cannot read texture \"nope\"");
+  EXPECT_CONTAINS(error("[[cylinder]]\nname = \"p\"\ncentre = [8, 8]\nradius_m = 0.2\ntexture = \"nope\"\n"),
+                  "bad.toml:16: cylinder[0].texture: cannot read texture \"nope\"");
 }
 
 TEST_F(BadWorld, UnreadableTexture) {
   std::ofstream(dir_ / "textures" / "broken.png") << "not a png";
-  EXPECT_CONTAINS(error("[[plane]]\nname = \"w\"\nfrom = [0, 9]\nto = [9, 9]\ntexture = \"broken\"\n"), "bad.toml:16: plane[0].texture: cannot read texture \"broken\"");
+  EXPECT_CONTAINS(error("[[plane]]\nname = \"w\"\nfrom = [0, 9]\nto = [9, 9]\ntexture = \"broken\"\n"),
+                  "bad.toml:16: plane[0].texture: cannot read texture \"broken\"");
 }
 
 TEST_F(BadWorld, BadValues) {
-  EXPECT_CONTAINS(error("[[cylinder]]\nname = \"p\"\ncentre = [8, 8]\nradius_m = -0.2\ntexture = \"t\"\n"), "bad.toml:15: cylinder[0].radius_m: must be > 0");
-  EXPECT_CONTAINS(error("[[plane]]\nname = \"w\"\nfrom = [0, 9]\nto = [9, 9]\nz = [1.0, 0.5]\ntexture = \"t\"\n"), "bad.toml:16: plane[0].z: must be [z_min, z_max]");
-  EXPECT_CONTAINS(error("[[box]]\nname = \"b\"\ncentre = [8, \"x\"]\nsize = [1, 1]\ntexture = \"t\"\n"), "bad.toml:14: box[1].centre: must be [x, y]");
+  EXPECT_CONTAINS(error("[[cylinder]]\nname = \"p\"\ncentre = [8, 8]\nradius_m = -0.2\ntexture = \"t\"\n"),
+                  "bad.toml:15: cylinder[0].radius_m: must be > 0");
+  EXPECT_CONTAINS(
+      error("[[plane]]\nname = \"w\"\nfrom = [0, 9]\nto = [9, 9]\nz = [1.0, 0.5]\ntexture = \"t\"\n"),
+      "bad.toml:16: plane[0].z: must be [z_min, z_max]");
+  EXPECT_CONTAINS(error("[[box]]\nname = \"b\"\ncentre = [8, \"x\"]\nsize = [1, 1]\ntexture = \"t\"\n"),
+                  "bad.toml:14: box[1].centre: must be [x, y]");
 }
 
 TEST_F(BadWorld, RouteThroughAnObstacle) {

@@ -88,8 +88,10 @@ TEST(SimRender, RawUnwarpedMatchesTheDirectPanorama) {
     cv::Mat diff;
     cv::absdiff(grey(unwarped), grey(direct), diff);
     const double mad = cv::mean(diff, valid)[0];
-    std::printf("[ figures  ] pose (%.1f, %.1f, %.1f): unwarped raw vs direct panorama: corr %.3f, mean |diff| %.1f grey levels\n",
-                pose.x_m, pose.y_m, pose.heading_rad, corr, mad);
+    std::printf(
+        "[ figures  ] pose (%.1f, %.1f, %.1f): unwarped raw vs direct panorama: corr %.3f, mean |diff| %.1f "
+        "grey levels\n",
+        pose.x_m, pose.y_m, pose.heading_rad, corr, mad);
     EXPECT_GT(corr, 0.9);
     EXPECT_LT(mad, 14.0);
     // The same comparison a quarter turn off must fail: the test can fail.
@@ -146,7 +148,7 @@ TEST(SimRender, TruthMaskIsExactlyWhereTheSuitcaseIsSeen) {
   std::printf("[ figures  ] suitcase: %d mask pixels, %d changed, %d changed outside the mask\n", masked,
               n_changed, outside(changed, mask));
   EXPECT_GT(masked, 100);
-  EXPECT_EQ(outside(changed, mask), 0);               // every change is masked
+  EXPECT_EQ(outside(changed, mask), 0);                  // every change is masked
   EXPECT_GT(n_changed, static_cast<int>(0.9 * masked));  // and the masked pixels do change
 
   // Behind a floor-to-ceiling wall the suitcase is invisible: empty mask.
@@ -181,7 +183,7 @@ TEST(SimRender, PersonMovesWithTime) {
   // Nearer means larger in the panorama; and it moves in azimuth.
   const double d0 = std::hypot(p0.x_m - pose.x_m, p0.y_m - pose.y_m);
   const double d2 = std::hypot(p2.x_m - pose.x_m, p2.y_m - pose.y_m);
-  EXPECT_EQ(d2 < d0, cv::countNonZero(m2) > cv::countNonZero(m0));
+  EXPECT_EQ(d2<d0, cv::countNonZero(m2)> cv::countNonZero(m0));
   const cv::Moments a = cv::moments(m0, true), b = cv::moments(m2, true);
   const double col0 = a.m10 / a.m00, col2 = b.m10 / b.m00;
   std::printf("[ figures  ] person: mask %d -> %d px, centroid column %.1f -> %.1f\n", cv::countNonZero(m0),

@@ -21,8 +21,15 @@ using vigil::dsp::Unwarper;
 constexpr double kPi = 3.14159265358979323846;
 
 CatadioptricModel testMirror(bool flip) {
-  return {.cx_px = 320.5, .cy_px = 240.25, .r_inner_px = 30.0, .r_outer_px = 220.0, .elevation_inner_deg = -50.0,
-          .elevation_outer_deg = 40.0, .radius_poly = {}, .forward_angle_deg = 90.0, .flip = flip};
+  return {.cx_px = 320.5,
+          .cy_px = 240.25,
+          .r_inner_px = 30.0,
+          .r_outer_px = 220.0,
+          .elevation_inner_deg = -50.0,
+          .elevation_outer_deg = 40.0,
+          .radius_poly = {},
+          .forward_angle_deg = 90.0,
+          .flip = flip};
 }
 
 // One row per degree from +40 (row 0) to -50 (row 90).

@@ -36,20 +36,23 @@ int runDemo(const DemoOptions& opt) {
   if (!r) return badInput(kName, r.error().message);
   const auto& m = r->metrics;
   std::cout << "Vigil demo: " << m["world"].get<std::string>() << " world, seed " << opt.seed << "\n"
-            << "  taught " << m["route_length_m"].get<double>() << " m by joystick, " << m["references"].get<int>()
-            << " reference images, route file " << (std::filesystem::path(opt.out_dir) / "route/route.vgr").string()
-            << "\n"
-            << "  patrol from 25 cm off the route, turned 8 deg, with a suitcase and a walking person in the scene: "
+            << "  taught " << m["route_length_m"].get<double>() << " m by joystick, "
+            << m["references"].get<int>() << " reference images, route file "
+            << (std::filesystem::path(opt.out_dir) / "route/route.vgr").string() << "\n"
+            << "  patrol from 25 cm off the route, turned 8 deg, with a suitcase and a walking person in the "
+               "scene: "
             << (r->completed ? "reached the end of the route" : "did NOT reach the end") << "\n";
   if (r->convergence_m)
     std::cout << "  on the route (lateral < 5 cm) after " << *r->convergence_m << " m; then lateral RMS "
               << 100.0 * r->lateral_rms_m << " cm, along-route RMS " << 100.0 * r->along_route_rms_m
               << " cm, orientation RMS " << r->heading_rms_deg << " deg\n";
-  std::cout << "  anomaly detection and alarms: not built yet (next issue); the objects' true positions are drawn\n"
-            << "  ran " << r->realtime_factor << "x faster than real time\n"
-            << "  pictures: " << (std::filesystem::path(opt.out_dir) / "top_down.png").string() << ", "
-            << (std::filesystem::path(opt.out_dir) / "lateral_error.png").string() << "\n"
-            << "  figures:  " << (std::filesystem::path(opt.out_dir) / "metrics.json").string() << ", trajectory.csv\n";
+  std::cout
+      << "  anomaly detection and alarms: not built yet (next issue); the objects' true positions are drawn\n"
+      << "  ran " << r->realtime_factor << "x faster than real time\n"
+      << "  pictures: " << (std::filesystem::path(opt.out_dir) / "top_down.png").string() << ", "
+      << (std::filesystem::path(opt.out_dir) / "lateral_error.png").string() << "\n"
+      << "  figures:  " << (std::filesystem::path(opt.out_dir) / "metrics.json").string()
+      << ", trajectory.csv\n";
   for (const auto& e : r->events) std::cout << "  event: " << e << "\n";
   return r->completed ? kExitOk : kExitFailure;
 }
@@ -58,10 +61,12 @@ int runDemo(const DemoOptions& opt) {
 
 Command addDemoCommand(CLI::App& app) {
   auto opt = std::make_shared<DemoOptions>();
-  auto* sub = app.add_subcommand(kName, "Teach and patrol the office world in simulation; pictures and figures");
+  auto* sub =
+      app.add_subcommand(kName, "Teach and patrol the office world in simulation; pictures and figures");
   sub->add_option("--out", opt->out_dir, "Output folder")->capture_default_str();
   sub->add_option("--seed", opt->seed, "Seed")->capture_default_str();
-  sub->add_option("--world", opt->world, "World: office, lab, corridor or a world file")->capture_default_str();
+  sub->add_option("--world", opt->world, "World: office, lab, corridor or a world file")
+      ->capture_default_str();
   return {sub, [opt] { return runDemo(*opt); }};
 }
 

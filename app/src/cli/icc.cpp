@@ -59,8 +59,8 @@ int runIcc(const IccOptions& opt) {
     auto camera = loadCameraConfig(opt.camera_path);
     if (!camera) return badInput(kName, camera.error().message);
     if (ref->cols != camera->image_width || ref->rows != camera->image_height)
-      return badInput(kName, "image size " + sizeText(*ref) + " does not match the camera file " + opt.camera_path +
-                                 " (" + std::to_string(camera->image_width) + "x" +
+      return badInput(kName, "image size " + sizeText(*ref) + " does not match the camera file " +
+                                 opt.camera_path + " (" + std::to_string(camera->image_width) + "x" +
                                  std::to_string(camera->image_height) + ")");
     auto unwarper = dsp::Unwarper::create(camera->model, ref->size(), camera->panorama);
     if (!unwarper) return badInput(kName, opt.camera_path + ": " + unwarper.error().message);
@@ -74,11 +74,13 @@ int runIcc(const IccOptions& opt) {
 
   const dsp::IccMasks masks{opt.fov_deg, opt.operator_strip_deg};
   const dsp::PatchNormaliseParams norm{dsp::PatchNormaliseParams{}.window, opt.sigma_floor};
-  if (ref_grey.cols < norm.window) return badInput(kName, "panorama narrower than the 17-pixel normalisation window");
+  if (ref_grey.cols < norm.window)
+    return badInput(kName, "panorama narrower than the 17-pixel normalisation window");
   dsp::PanoramaMatcher matcher(ref_grey.cols, ref_grey.rows, masks, norm);
   matcher.setReference(ref_grey);
   std::array<dsp::IccPeak, 64> peaks{};
-  const std::size_t n = matcher.match(live_grey, std::span(peaks).first(static_cast<std::size_t>(opt.max_peaks)));
+  const std::size_t n =
+      matcher.match(live_grey, std::span(peaks).first(static_cast<std::size_t>(opt.max_peaks)));
   const double deg_per_col = 360.0 / ref_grey.cols;
 
   nlohmann::json out;
@@ -108,10 +110,12 @@ int runIcc(const IccOptions& opt) {
 
 Command addIccCommand(CLI::App& app) {
   auto opt = std::make_shared<IccOptions>();
-  auto* sub = app.add_subcommand(kName, "Azimuth shift between a reference and a live image by FFT cross-correlation");
+  auto* sub = app.add_subcommand(
+      kName, "Azimuth shift between a reference and a live image by FFT cross-correlation");
   sub->add_option("--ref", opt->ref_path, "Reference image (panorama, or raw with --camera)")->required();
   sub->add_option("--live", opt->live_path, "Live image, same size")->required();
-  sub->add_option("--camera", opt->camera_path, "Camera file (TOML): inputs are raw camera images, unwarped first");
+  sub->add_option("--camera", opt->camera_path,
+                  "Camera file (TOML): inputs are raw camera images, unwarped first");
   sub->add_option("--fov", opt->fov_deg, "Use only this many degrees of the live image around straight ahead")
       ->capture_default_str();
   sub->add_option("--operator-strip", opt->operator_strip_deg,

@@ -79,7 +79,8 @@ int runSim(const SimCliOptions& cli) {
               << " cm; along-route RMS " << 100.0 * result->along_route_rms_m << " cm; orientation RMS "
               << result->heading_rms_deg << " deg\n";
   else
-    std::cout << "  never converged (lateral max " << 100.0 * rf["lateral_max_m_all"].get<double>() << " cm)\n";
+    std::cout << "  never converged (lateral max " << 100.0 * rf["lateral_max_m_all"].get<double>()
+              << " cm)\n";
   std::cout << "  " << result->realtime_factor << "x real time; results in " << cli.out << "\n";
   for (const auto& e : result->events) std::cout << "  " << e << "\n";
   return result->completed ? kExitOk : kExitFailure;
@@ -96,14 +97,18 @@ Command addSimCommand(CLI::App& app) {
   sub->add_option("--anomalies", opt->anomalies, "none | suitcase | person | all")->capture_default_str();
   sub->add_option("--lighting", opt->lighting, "none | dim | lamp-off (patrol only)")->capture_default_str();
   sub->add_option("--reference-spacing", opt->spacing, "max (35 cm / 5 deg) | 7cm")->capture_default_str();
-  sub->add_option("--odometry-scale", opt->odometry_scale, "Patrol wheel odometry scale error")->capture_default_str();
-  opt->lateral = sub->add_option("--lateral-offset", opt->lateral_m, "Patrol start offset, m (default from the seed)");
+  sub->add_option("--odometry-scale", opt->odometry_scale, "Patrol wheel odometry scale error")
+      ->capture_default_str();
+  opt->lateral =
+      sub->add_option("--lateral-offset", opt->lateral_m, "Patrol start offset, m (default from the seed)");
   opt->heading = sub->add_option("--heading-offset", opt->heading_deg, "Patrol start heading error, deg");
   sub->add_option("--rate", opt->rate_hz, "Camera / control rate, Hz")->capture_default_str();
   sub->add_flag("--no-camera-effects", opt->no_effects, "Render without noise, gain, blur, vignetting");
-  sub->add_flag("--export-dataset", opt->export_dataset, "Write an anomaly dataset (ref/live/truth) into OUT/dataset");
+  sub->add_flag("--export-dataset", opt->export_dataset,
+                "Write an anomaly dataset (ref/live/truth) into OUT/dataset");
   sub->add_flag("--record", opt->record, "Write annotated frames into OUT/frames");
-  sub->add_flag("--fixed-exposure", opt->fixed_exposure, "No automatic gain: lighting changes reach the images");
+  sub->add_flag("--fixed-exposure", opt->fixed_exposure,
+                "No automatic gain: lighting changes reach the images");
   return {sub, [opt] { return runSim(*opt); }};
 }
 

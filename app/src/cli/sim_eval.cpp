@@ -51,7 +51,8 @@ int runEval(const EvalOptions& opt) {
       {"35 cm / 5 deg references", dsp::ReferencePolicy::kMaxSeparation, 1.0, 1.0, 0.05},
       {"7 cm references", dsp::ReferencePolicy::kFixedSpacing, 1.0, 1.0, 0.05},
       {"35 cm, odometry +3 %", dsp::ReferencePolicy::kMaxSeparation, 1.03, 1.0, 0.07},
-      {"35 cm, dim lighting (gain 0.6, fixed exposure)", dsp::ReferencePolicy::kMaxSeparation, 1.0, 0.6, 0.07},
+      {"35 cm, dim lighting (gain 0.6, fixed exposure)", dsp::ReferencePolicy::kMaxSeparation, 1.0, 0.6,
+       0.07},
   };
   std::ostringstream md;
   md << "# Closed-loop teach and repeat: " << opt.seeds << " seeds per world and case\n\n"
@@ -60,7 +61,8 @@ int runEval(const EvalOptions& opt) {
         "along-route RMS <= 5 cm (7 cm with 35 cm references and odometry or lighting changes), "
         "orientation RMS <= 2 deg. Worst = over the seeds.\n\n"
      << "| world | case | passed | completed | worst convergence (m) | lateral RMS mean / worst (cm) | "
-        "worst lateral max (cm) | along RMS mean / worst (cm) | worst orientation RMS (deg) | slowest x real time |\n"
+        "worst lateral max (cm) | along RMS mean / worst (cm) | worst orientation RMS (deg) | slowest x real "
+        "time |\n"
      << "|---|---|---|---|---|---|---|---|---|---|\n";
   int failures = 0;
   for (const std::string& w : worlds) {
@@ -71,7 +73,8 @@ int runEval(const EvalOptions& opt) {
         SimOptions sim;
         sim.world_file = resolveWorld(w);
         sim.seed = static_cast<std::uint64_t>(seed);
-        sim.out_dir = std::filesystem::path(opt.out) / w / (std::to_string(&c - cases.data())) / std::to_string(seed);
+        sim.out_dir =
+            std::filesystem::path(opt.out) / w / (std::to_string(&c - cases.data())) / std::to_string(seed);
         sim.reference_policy = c.policy;
         sim.patrol_odometry_scale = c.odometry_scale;
         sim.light_gain = c.light_gain;
@@ -82,9 +85,9 @@ int runEval(const EvalOptions& opt) {
         row.completed += r->completed ? 1 : 0;
         const bool conv = r->convergence_m.has_value();
         row.converged += conv ? 1 : 0;
-        const bool pass = r->completed && conv && *r->convergence_m <= convergence_limit && r->lateral_rms_m <= 0.03 &&
-                          r->lateral_max_m <= 0.10 && r->along_route_rms_m <= c.along_limit_m &&
-                          r->heading_rms_deg <= 2.0;
+        const bool pass = r->completed && conv && *r->convergence_m <= convergence_limit &&
+                          r->lateral_rms_m <= 0.03 && r->lateral_max_m <= 0.10 &&
+                          r->along_route_rms_m <= c.along_limit_m && r->heading_rms_deg <= 2.0;
         row.passed += pass ? 1 : 0;
         if (conv) row.worst_convergence = std::max(row.worst_convergence, *r->convergence_m);
         row.worst_lat_rms = std::max(row.worst_lat_rms, r->lateral_rms_m);
@@ -98,10 +101,12 @@ int runEval(const EvalOptions& opt) {
       }
       failures += row.runs - row.passed;
       char line[512];
-      std::snprintf(line, sizeof line, "| %s | %s | %d/%d | %d/%d | %.2f | %.2f / %.2f | %.2f | %.2f / %.2f | %.2f | %.1f |\n",
-                    w.c_str(), c.name.c_str(), row.passed, row.runs, row.completed, row.runs, row.worst_convergence,
-                    100 * row.mean_lat_rms, 100 * row.worst_lat_rms, 100 * row.worst_lat_max, 100 * row.mean_along,
-                    100 * row.worst_along, row.worst_heading, row.min_realtime);
+      std::snprintf(line, sizeof line,
+                    "| %s | %s | %d/%d | %d/%d | %.2f | %.2f / %.2f | %.2f | %.2f / %.2f | %.2f | %.1f |\n",
+                    w.c_str(), c.name.c_str(), row.passed, row.runs, row.completed, row.runs,
+                    row.worst_convergence, 100 * row.mean_lat_rms, 100 * row.worst_lat_rms,
+                    100 * row.worst_lat_max, 100 * row.mean_along, 100 * row.worst_along, row.worst_heading,
+                    row.min_realtime);
       md << line;
       std::cout << line << std::flush;
     }
@@ -109,8 +114,8 @@ int runEval(const EvalOptions& opt) {
   md << "\nReproduce: `make sim-eval` (or `vigil sim-eval --out DIR --seeds N`).\n";
   const std::filesystem::path table = std::filesystem::path(opt.out) / "sim-eval.md";
   std::ofstream(table) << md.str();
-  std::cout << "wrote " << table.string() << (failures > 0 ? " (" + std::to_string(failures) + " runs failed)" : "")
-            << "\n";
+  std::cout << "wrote " << table.string()
+            << (failures > 0 ? " (" + std::to_string(failures) + " runs failed)" : "") << "\n";
   return failures == 0 ? kExitOk : kExitFailure;
 }
 
@@ -118,7 +123,8 @@ int runEval(const EvalOptions& opt) {
 
 Command addSimEvalCommand(CLI::App& app) {
   auto opt = std::make_shared<EvalOptions>();
-  auto* sub = app.add_subcommand(kName, "Closed-loop acceptance table over worlds, seeds and cases (Markdown)");
+  auto* sub =
+      app.add_subcommand(kName, "Closed-loop acceptance table over worlds, seeds and cases (Markdown)");
   sub->add_option("--out", opt->out, "Output folder (runs, and sim-eval.md)")->required();
   sub->add_option("--worlds", opt->worlds, "Comma-separated worlds")->capture_default_str();
   sub->add_option("--seeds", opt->seeds, "Seeds 1..N per world and case")->capture_default_str();

@@ -11,9 +11,9 @@
 #include <optional>
 #include <string_view>
 
+#include <toml++/toml.h>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
-#include <toml++/toml.h>
 
 namespace vigil::drivers::sim {
 namespace {
@@ -44,7 +44,8 @@ class Reader {
     error_ = makeError(msg + ": " + std::string(key) + ": " + what);
   }
 
-  void checkKeys(const toml::table& table, std::string_view path, std::initializer_list<std::string_view> allowed) {
+  void checkKeys(const toml::table& table, std::string_view path,
+                 std::initializer_list<std::string_view> allowed) {
     for (const auto& [key, node] : table) {
       const bool known = std::find(allowed.begin(), allowed.end(), key.str()) != allowed.end();
       if (!known) fail(key.source(), dotted(path, key.str()), "unknown key");
@@ -75,8 +76,8 @@ class Reader {
   }
 
   // A finite number; min_exclusive bounds it from below when given.
-  double number(const toml::table& t, std::string_view path, std::string_view key, std::optional<double> fallback,
-                std::optional<double> min_exclusive = std::nullopt) {
+  double number(const toml::table& t, std::string_view path, std::string_view key,
+                std::optional<double> fallback, std::optional<double> min_exclusive = std::nullopt) {
     const toml::node* node = get(t, path, key, !fallback.has_value());
     if (node == nullptr) return fallback.value_or(0.0);
     const auto v = asNumber(*node);
@@ -118,8 +119,8 @@ class Reader {
     return std::pair{*a, *b};
   }
 
-  std::optional<std::pair<double, double>> pair(const toml::table& t, std::string_view path, std::string_view key,
-                                                bool required) {
+  std::optional<std::pair<double, double>> pair(const toml::table& t, std::string_view path,
+                                                std::string_view key, bool required) {
     const toml::node* node = get(t, path, key, required);
     if (node == nullptr) return std::nullopt;
     return pair(*node, dotted(path, key));
@@ -131,13 +132,14 @@ class Reader {
   }
 
   // An array of [x, y]; the nodes are returned for line numbers.
-  std::vector<Point2> points(const toml::table& t, std::string_view path, std::string_view key, std::size_t min_count,
-                             std::vector<const toml::node*>* nodes = nullptr) {
+  std::vector<Point2> points(const toml::table& t, std::string_view path, std::string_view key,
+                             std::size_t min_count, std::vector<const toml::node*>* nodes = nullptr) {
     const toml::node* node = get(t, path, key, true);
     if (node == nullptr) return {};
     const toml::array* arr = node->as_array();
     if (arr == nullptr || arr->size() < min_count) {
-      fail(node->source(), dotted(path, key), "must be an array of at least " + std::to_string(min_count) + " [x, y]");
+      fail(node->source(), dotted(path, key),
+           "must be an array of at least " + std::to_string(min_count) + " [x, y]");
       return {};
     }
     std::vector<Point2> out;
@@ -172,7 +174,8 @@ class TextureLoader {
     if (reader_.failed()) return -1;
     if (auto it = indices_.find(name); it != indices_.end()) return it->second;
     const std::filesystem::path file = folder_ / "textures" / (name + ".png");
-    const bool plain = !name.empty() && name.find('/') == std::string::npos && name.find("..") == std::string::npos;
+    const bool plain =
+        !name.empty() && name.find('/') == std::string::npos && name.find("..") == std::string::npos;
     cv::Mat image = plain ? cv::imread(file.string(), cv::IMREAD_COLOR) : cv::Mat();
     if (image.empty()) {
       reader_.fail(reader_.regionOf(t, key), dotted(path, key),
@@ -213,10 +216,18 @@ void readZ(Reader& r, const toml::table& t, const std::string& path, double ceil
     r.fail(r.regionOf(t, "z"), dotted(path, "z"), "must be [z_min, z_max] with 0 <= z_min < z_max");
 }
 
-double cross(Point2 a, Point2 b) { return a.x_m * b.y_m - a.y_m * b.x_m; }
-Point2 sub(Point2 a, Point2 b) { return {a.x_m - b.x_m, a.y_m - b.y_m}; }
-double dot(Point2 a, Point2 b) { return a.x_m * b.x_m + a.y_m * b.y_m; }
-double norm(Point2 a) { return std::hypot(a.x_m, a.y_m); }
+double cross(Point2 a, Point2 b) {
+  return a.x_m * b.y_m - a.y_m * b.x_m;
+}
+Point2 sub(Point2 a, Point2 b) {
+  return {a.x_m - b.x_m, a.y_m - b.y_m};
+}
+double dot(Point2 a, Point2 b) {
+  return a.x_m * b.x_m + a.y_m * b.y_m;
+}
+double norm(Point2 a) {
+  return std::hypot(a.x_m, a.y_m);
+}
 
 double pointSegment(Point2 p, Point2 a, Point2 b) {
   const Point2 ab = sub(b, a);
@@ -231,7 +242,8 @@ double segmentSegment(Point2 a, Point2 b, Point2 c, Point2 d) {
   const double d3 = cross(sub(d, c), sub(a, c));
   const double d4 = cross(sub(d, c), sub(b, c));
   if (((d1 > 0 && d2 < 0) || (d1 < 0 && d2 > 0)) && ((d3 > 0 && d4 < 0) || (d3 < 0 && d4 > 0))) return 0.0;
-  return std::min({pointSegment(a, c, d), pointSegment(b, c, d), pointSegment(c, a, b), pointSegment(d, a, b)});
+  return std::min(
+      {pointSegment(a, c, d), pointSegment(b, c, d), pointSegment(c, a, b), pointSegment(d, a, b)});
 }
 
 }  // namespace
@@ -401,13 +413,15 @@ Expected<World> loadWorld(const std::filesystem::path& toml_file) {
         s.kind = ShapeKind::kPlane;
         s.from = r.point(t, path, "from");
         s.to = r.point(t, path, "to");
-        if (!r.failed() && norm(sub(s.to, s.from)) < 1e-6) r.fail(r.regionOf(t, "to"), dotted(path, "to"), "equals 'from'");
+        if (!r.failed() && norm(sub(s.to, s.from)) < 1e-6)
+          r.fail(r.regionOf(t, "to"), dotted(path, "to"), "equals 'from'");
       } else if (kind == "box") {
         r.checkKeys(t, path, {"name", "centre", "size", "yaw_deg", "z", "texture", "scale_m"});
         s.kind = ShapeKind::kBox;
         s.centre = r.point(t, path, "centre");
         const auto size = r.pair(t, path, "size", true);
-        if (size && !(size->first > 0 && size->second > 0)) r.fail(r.regionOf(t, "size"), dotted(path, "size"), "must be positive");
+        if (size && !(size->first > 0 && size->second > 0))
+          r.fail(r.regionOf(t, "size"), dotted(path, "size"), "must be positive");
         if (size) {
           s.size_x_m = size->first;
           s.size_y_m = size->second;
@@ -439,7 +453,8 @@ Expected<World> loadWorld(const std::filesystem::path& toml_file) {
       r.checkKeys(*t, path, {"centre", "size", "yaw_deg", "height_m", "texture", "scale_m"});
       world.suitcase.centre = r.point(*t, path, "centre");
       if (const auto size = r.pair(*t, path, "size", false)) {
-        if (!(size->first > 0 && size->second > 0)) r.fail(r.regionOf(*t, "size"), dotted(path, "size"), "must be positive");
+        if (!(size->first > 0 && size->second > 0))
+          r.fail(r.regionOf(*t, "size"), dotted(path, "size"), "must be positive");
         world.suitcase.size_x_m = size->first;
         world.suitcase.size_y_m = size->second;
       }
@@ -462,7 +477,8 @@ Expected<World> loadWorld(const std::filesystem::path& toml_file) {
       r.checkKeys(*t, path, {"min", "max", "off_gain", "edge_m"});
       world.lamp.min = r.point(*t, path, "min");
       world.lamp.max = r.point(*t, path, "max");
-      if (!r.failed() && !(world.lamp.max.x_m > world.lamp.min.x_m && world.lamp.max.y_m > world.lamp.min.y_m))
+      if (!r.failed() &&
+          !(world.lamp.max.x_m > world.lamp.min.x_m && world.lamp.max.y_m > world.lamp.min.y_m))
         r.fail(r.regionOf(*t, "max"), dotted(path, "max"), "must exceed 'min' in x and y");
       world.lamp.off_gain = r.number(*t, path, "off_gain", 0.35, 0.0);
       if (!r.failed() && world.lamp.off_gain > 1.0)
@@ -483,7 +499,8 @@ Expected<World> loadWorld(const std::filesystem::path& toml_file) {
         const auto wi = static_cast<std::size_t>(src[k]);
         char what[96];
         std::snprintf(what, sizeof what, " (clearance %.2f m < %.2f m)", d, kRobotRadiusM);
-        r.fail(waypoint_nodes[wi]->source(), indexed("route.waypoints", wi), "passes through \"" + s.name + "\"" + what);
+        r.fail(waypoint_nodes[wi]->source(), indexed("route.waypoints", wi),
+               "passes through \"" + s.name + "\"" + what);
         return r.error();
       }
     }

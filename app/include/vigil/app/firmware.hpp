@@ -70,7 +70,8 @@ static_assert(std::is_trivially_copyable_v<ControlStatus>);
 
 class Firmware {
  public:
-  static Expected<std::unique_ptr<Firmware>> create(const FirmwareParams& params, const FirmwareDevices& devices);
+  static Expected<std::unique_ptr<Firmware>> create(const FirmwareParams& params,
+                                                    const FirmwareDevices& devices);
 
   // Task bodies, called at their release times.
   void control(std::int64_t now_ns);

@@ -29,13 +29,14 @@ struct SimOptions {
   std::optional<double> lateral_offset_m;
   std::optional<double> heading_offset_deg;
   double patrol_odometry_scale = 1.0;  // wheel odometry scale error during the patrol only
-  dsp::ReferencePolicy reference_policy = dsp::ReferencePolicy::kMaxSeparation;  // 35 cm / 5 deg, or every 7 cm
+  dsp::ReferencePolicy reference_policy =
+      dsp::ReferencePolicy::kMaxSeparation;  // 35 cm / 5 deg, or every 7 cm
   double control_rate_hz = 15.0;
   bool camera_effects = true;  // sensor noise, auto gain, blur, vignetting
   // Off: fixed exposure, so a lighting change reaches the images in full
   // (with it the camera's gain control hides most of a global change).
   bool auto_gain = true;
-  bool write_files = true;     // trajectory.csv, metrics.json (tests may skip them)
+  bool write_files = true;  // trajectory.csv, metrics.json (tests may skip them)
   // Anomaly dataset (docs/datasets.md) from the patrol: every export_every_m
   // the live colour panorama, the matched reference aligned by the estimated
   // theta_delta, and the renderer's ground-truth mask, into out_dir/dataset.
@@ -53,7 +54,7 @@ struct SimSummary {
   double lateral_max_m = 0.0;
   double along_route_rms_m = 0.0;
   double heading_rms_deg = 0.0;
-  double realtime_factor = 0.0;  // simulated time / wall time
+  double realtime_factor = 0.0;     // simulated time / wall time
   std::vector<std::string> events;  // mission transitions, as log lines
 };
 

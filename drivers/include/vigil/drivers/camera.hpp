@@ -14,9 +14,9 @@
 namespace vigil::drivers {
 
 struct CameraFrame {
-  cv::Mat image;                   // raw camera image (BGR or grey), owned by the camera
+  cv::Mat image;                     // raw camera image (BGR or grey), owned by the camera
   rtos::TimeNs capture_time_ns = 0;  // on the injected clock
-  std::uint64_t sequence = 0;      // increments by one per delivered frame
+  std::uint64_t sequence = 0;        // increments by one per delivered frame
 };
 
 enum class GrabStatus { kOk, kNoFrame, kEndOfStream, kFailed };
@@ -37,8 +37,8 @@ class ImageReplayCamera final : public Camera {
  public:
   static Expected<ImageReplayCamera> open(const std::vector<std::filesystem::path>& files,
                                           const rtos::Clock& clock, bool loop = false);
-  static Expected<ImageReplayCamera> openFolder(const std::filesystem::path& folder,
-                                                const rtos::Clock& clock, bool loop = false);
+  static Expected<ImageReplayCamera> openFolder(const std::filesystem::path& folder, const rtos::Clock& clock,
+                                                bool loop = false);
   GrabStatus grab(CameraFrame& frame) override;
   std::string describe() const override;
   std::size_t size() const { return images_.size(); }

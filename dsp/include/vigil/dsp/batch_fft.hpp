@@ -70,11 +70,11 @@ class BatchRealFft {
   int lanes_;
   int max_generic_radix_ = 0;
   std::vector<detail::BatchFftStage> stages_;
-  std::vector<float> twiddles_;  // interleaved re, im; per stage [j][k-1]
-  std::vector<float> roots_;     // generic radices: cos, sin of 2 pi r / p
-  std::vector<float> post_;      // interleaved 0.5 e^{-2 pi i k / n}, k = 0 .. n/2
-  std::vector<float> zeros_;     // padding row for the lanes of a last, partial batch
-  std::vector<float> scratch_;   // two ping-pong buffers + generic temporaries, over-allocated
+  std::vector<float> twiddles_;     // interleaved re, im; per stage [j][k-1]
+  std::vector<float> roots_;        // generic radices: cos, sin of 2 pi r / p
+  std::vector<float> post_;         // interleaved 0.5 e^{-2 pi i k / n}, k = 0 .. n/2
+  std::vector<float> zeros_;        // padding row for the lanes of a last, partial batch
+  std::vector<float> scratch_;      // two ping-pong buffers + generic temporaries, over-allocated
   std::size_t scratch_offset_ = 0;  // first aligned float of scratch_
 };
 

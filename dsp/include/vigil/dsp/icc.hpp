@@ -49,8 +49,12 @@ class ReferenceSpectrum {
   bool empty() const { return height_ == 0; }
   float* re(int row) { return re_.data() + static_cast<std::size_t>(row) * static_cast<std::size_t>(bins_); }
   float* im(int row) { return im_.data() + static_cast<std::size_t>(row) * static_cast<std::size_t>(bins_); }
-  const float* re(int row) const { return re_.data() + static_cast<std::size_t>(row) * static_cast<std::size_t>(bins_); }
-  const float* im(int row) const { return im_.data() + static_cast<std::size_t>(row) * static_cast<std::size_t>(bins_); }
+  const float* re(int row) const {
+    return re_.data() + static_cast<std::size_t>(row) * static_cast<std::size_t>(bins_);
+  }
+  const float* im(int row) const {
+    return im_.data() + static_cast<std::size_t>(row) * static_cast<std::size_t>(bins_);
+  }
   std::size_t bytes() const { return (re_.size() + im_.size()) * sizeof(float); }
 
  private:
@@ -113,12 +117,12 @@ class Correlator {
   // (tests/bench/bench_fft.cpp).
   std::optional<BatchRealFft> batch_fft_;
   int kept_columns_ = 0;
-  std::vector<float> measurement_mask_;  // width, 1 = kept, 0 = masked
-  std::vector<float> reference_mask_;    // width
-  std::vector<float> row_buffer_;        // width
-  std::vector<float> masked_;            // height x width, the masked image for batch_fft_
+  std::vector<float> measurement_mask_;               // width, 1 = kept, 0 = masked
+  std::vector<float> reference_mask_;                 // width
+  std::vector<float> row_buffer_;                     // width
+  std::vector<float> masked_;                         // height x width, the masked image for batch_fft_
   std::vector<std::complex<float>> spectrum_buffer_;  // bins
-  ReferenceSpectrum measurement_;        // not conjugated
+  ReferenceSpectrum measurement_;                     // not conjugated
   std::vector<float> acc_re_;
   std::vector<float> acc_im_;
   std::vector<std::complex<float>> last_spectrum_;  // bins, of the last correlate()

@@ -37,7 +37,7 @@ struct MarkovParams {
   // A reference's score is that of its peak agreeing with theta_delta:
   // the strongest within this of it, else the nearest (peakAgreeingWith).
   double orientation_tolerance_rad = 15.0 * std::numbers::pi / 180.0;
-  int max_observations = 32;               // capacity of observe()'s scratch; extra ones are ignored
+  int max_observations = 32;  // capacity of observe()'s scratch; extra ones are ignored
   // Converts an ICC image shift in columns to degrees: 360 / W (W = 360 by default).
   double degrees_per_column = 1.0;
 };
@@ -107,8 +107,8 @@ class MarkovLocaliser {
   void recentre();
   void normalise();
   void blur(double variance_states2);
-  static double observationScore(std::span<const IccPeak> peaks, double theta_delta_rad, double orientation_tolerance_rad,
-                                 double degrees_per_column);
+  static double observationScore(std::span<const IccPeak> peaks, double theta_delta_rad,
+                                 double orientation_tolerance_rad, double degrees_per_column);
 
   const RouteGeometry* route_;
   MarkovParams params_;

@@ -59,33 +59,33 @@ struct NavigatorParams {
   MarkovParams markov;
   OrientationKalmanParams kalman;
   SteeringParams steering;
-  int frame_channels = 3;             // raw frames: 3 (BGR), 4 (BGRA) or 1 (grey)
-  float peak_floor = 0.0f;            // ICC peaks at or below this are ignored
+  int frame_channels = 3;               // raw frames: 3 (BGR), 4 (BGRA) or 1 (grey)
+  float peak_floor = 0.0f;              // ICC peaks at or below this are ignored
   double end_of_route_margin_m = 0.05;  // stop when the estimate is this close to the last reference
 };
 
 // Odometry since the previous frame.
 struct OdometryDelta {
-  double distance_m = 0.0;  // signed distance travelled
+  double distance_m = 0.0;   // signed distance travelled
   double heading_rad = 0.0;  // heading change, counter-clockwise positive
 };
 
 // The outcome of one frame: plain data, published to the other tasks.
 struct NavigationState {
   std::uint64_t frame = 0;
-  double distance_m = 0.0;           // estimated distance along the route
-  int bracket_behind = 0;            // references bracketing distance_m
+  double distance_m = 0.0;  // estimated distance along the route
+  int bracket_behind = 0;   // references bracketing distance_m
   int bracket_front = 0;
   double bracket_fraction = 0.0;
-  double theta_delta_rad = 0.0;      // relative orientation estimate
+  double theta_delta_rad = 0.0;  // relative orientation estimate
   double theta_variance_rad2 = 0.0;
   KalmanUpdateResult kalman_result = KalmanUpdateResult::kNoMeasurement;
-  bool localiser_observed = false;   // the Markov filter took an observation this frame
-  double confidence_mass = 0.0;      // posterior mass within +-14 cm of the peak
+  bool localiser_observed = false;  // the Markov filter took an observation this frame
+  double confidence_mass = 0.0;     // posterior mass within +-14 cm of the peak
   double confidence_peak_ratio = 0.0;
   int references_correlated = 0;
-  double best_score = 0.0;           // highest ICC peak this frame
-  double linear_mps = 0.0;           // the command for the base
+  double best_score = 0.0;  // highest ICC peak this frame
+  double linear_mps = 0.0;  // the command for the base
   double angular_radps = 0.0;
   bool tight_turn = false;
   bool end_of_route = false;
@@ -117,7 +117,8 @@ class Navigator {
   }
 
   // One patrol frame from a raw camera image.
-  const NavigationState& step(const cv::Mat& raw, const OdometryDelta& odometry, const ReferenceSpectra& references);
+  const NavigationState& step(const cv::Mat& raw, const OdometryDelta& odometry,
+                              const ReferenceSpectra& references);
   // The same from an already unwarped grey panorama.
   const NavigationState& stepPanorama(const cv::Mat& grey_panorama, const OdometryDelta& odometry,
                                       const ReferenceSpectra& references);

@@ -13,7 +13,7 @@
 namespace vigil::dsp {
 
 struct PatchNormaliseParams {
-  int window = 17;            // odd, in pixels (paper: 17 x 17)
+  int window = 17;  // odd, in pixels (paper: 17 x 17)
   // Floor on sigma in grey levels (0..255 input), so that flat walls do not
   // turn sensor noise into unit-variance texture.
   float sigma_floor = 2.0f;

@@ -42,9 +42,9 @@ class BilinearRemap {
   cv::Size output_size_;
   cv::Size source_size_;
   int channels_ = 0;
-  std::size_t source_step_ = 0;            // bytes per source row the table was built for
-  std::vector<std::int32_t> offsets_;      // per output pixel; -1 = outside the source
-  std::vector<std::uint16_t> fractions_;   // fx | fy << 8, each in [0, 128]
+  std::size_t source_step_ = 0;           // bytes per source row the table was built for
+  std::vector<std::int32_t> offsets_;     // per output pixel; -1 = outside the source
+  std::vector<std::uint16_t> fractions_;  // fx | fy << 8, each in [0, 128]
   // The fused luma table: per output pixel the weights of the 16 bytes at
   // [offset, offset + 8) and [offset + step, offset + step + 8), luma folded
   // in (2^15 = 1), so that one output is a 16-element int16 dot product
