@@ -146,10 +146,14 @@ struct WorldRenderer::Impl {
   std::vector<Bin> bins;
   std::vector<double> dir_x, dir_y;
   Rays raw_rays, pano_rays, equi_rays;
-  cv::Mat raw_background;
+  // The shaded raw frame: the mount and the camera's reflection are painted
+  // once; every frame rewrites the whole ring, so no per-frame background copy.
+  cv::Mat raw_frame;
   std::vector<float> vignette;     // per raw ray
-  std::vector<std::int8_t> noise;  // sensor noise bank, offset per frame
-  cv::Mat raw_scratch;
+  // Sensor noise bank (twice the frame, read at a per-frame offset), split
+  // into its positive and negative parts: clamp(p + n, 0, 255) is then one
+  // saturating add and one saturating subtract (vectorised by OpenCV).
+  std::vector<std::uint8_t> noise_pos, noise_neg;
   std::vector<std::uint8_t> jpeg;
   double agc_gain = 1.0;
   Prim suitcase, person;
@@ -236,12 +240,17 @@ struct WorldRenderer::Impl {
     }
     // Sensor noise bank: twice the frame, read at a per-frame offset.
     const std::size_t n = static_cast<std::size_t>(raw_size.area()) * 3;
-    noise.resize(2 * n);
-    cv::Mat bank(1, static_cast<int>(noise.size()), CV_32F);
+    noise_pos.resize(2 * n);
+    noise_neg.resize(2 * n);
+    cv::Mat bank(1, static_cast<int>(2 * n), CV_32F);
     rng.fill(bank, cv::RNG::NORMAL, 0.0, 1.0);
     const double sigma = scenario.effects.noise_sigma;
-    for (std::size_t i = 0; i < noise.size(); ++i)
-      noise[i] = static_cast<std::int8_t>(std::clamp(std::lround(sigma * bank.at<float>(0, static_cast<int>(i))), -127L, 127L));
+    const float* g = bank.ptr<float>();
+    for (std::size_t i = 0; i < 2 * n; ++i) {
+      const long v = std::clamp(std::lround(sigma * g[i]), -127L, 127L);
+      noise_pos[i] = static_cast<std::uint8_t>(std::max(v, 0L));
+      noise_neg[i] = static_cast<std::uint8_t>(std::max(-v, 0L));
+    }
   }
 
   void buildRawRays() {
@@ -263,8 +272,8 @@ struct WorldRenderer::Impl {
       return m.elevation_inner_deg +
              (m.elevation_outer_deg - m.elevation_inner_deg) * (static_cast<double>(i) - 1.0 + f) / kSteps;
     };
-    raw_background.create(raw_size, CV_8UC3);
-    raw_background.setTo(cv::Scalar(48, 48, 46));  // the mount around the mirror
+    raw_frame.create(raw_size, CV_8UC3);
+    raw_frame.setTo(cv::Scalar(48, 48, 46));  // the mount around the mirror
     const double corner = std::hypot(raw_size.width, raw_size.height) * 0.5;
     vignette.clear();
     for (int y = 0; y < raw_size.height; ++y) {
@@ -273,7 +282,7 @@ struct WorldRenderer::Impl {
         const double dy = m.cy_px - y;
         const double r = std::hypot(dx, dy);
         if (r < m.r_inner_px) {
-          raw_background.at<cv::Vec3b>(y, x) = cv::Vec3b(14, 14, 16);  // the camera's own reflection
+          raw_frame.at<cv::Vec3b>(y, x) = cv::Vec3b(14, 14, 16);  // the camera's own reflection
           continue;
         }
         if (r > m.r_outer_px) continue;
@@ -656,26 +665,29 @@ void WorldRenderer::renderRaw(const Pose2D& pose, double t_s, cv::Mat& raw_bgr) 
   const CameraEffects& fx = m.scenario.effects;
   m.placeDynamics(t_s);
   m.castBins(m.raw_rays, pose);
-  raw_bgr.create(m.raw_size, CV_8UC3);
-  m.raw_background.copyTo(raw_bgr);
   const float agc = static_cast<float>(fx.auto_gain ? m.agc_gain : 1.0);
-  const double mean = m.shade(m.raw_rays, pose, raw_bgr, nullptr, m.vignette.data(), agc);
+  const double mean = m.shade(m.raw_rays, pose, m.raw_frame, nullptr, m.vignette.data(), agc);
   if (fx.auto_gain && mean > 1.0) {
     // Steer towards the target in log space, as webcam AGC loops do (with a lag).
     const double wanted = std::clamp(fx.agc_target_mean / mean, 0.25, 4.0);
     m.agc_gain *= std::pow(wanted / m.agc_gain, fx.agc_rate);
   }
+  if (!raw_bgr.isContinuous()) raw_bgr.release();  // a caller's ROI: the noise pass runs flat
+  raw_bgr.create(m.raw_size, CV_8UC3);
   if (fx.blur_sigma_px > 0.0) {
     const int k = fx.blur_sigma_px < 0.8 ? 3 : 2 * static_cast<int>(std::ceil(2.5 * fx.blur_sigma_px)) + 1;
-    cv::GaussianBlur(raw_bgr, m.raw_scratch, {k, k}, fx.blur_sigma_px);
-    std::swap(raw_bgr, m.raw_scratch);
+    cv::GaussianBlur(m.raw_frame, raw_bgr, {k, k}, fx.blur_sigma_px);
+  } else {
+    m.raw_frame.copyTo(raw_bgr);
   }
   if (fx.noise_sigma > 0.0) {
     const std::size_t n = static_cast<std::size_t>(m.raw_size.area()) * 3;
     const std::uint64_t h = mix(m.scenario.seed ^ mix(std::bit_cast<std::uint64_t>(t_s)));
-    const std::int8_t* bank = m.noise.data() + h % (m.noise.size() - n);
-    std::uint8_t* p = raw_bgr.data;
-    for (std::size_t i = 0; i < n; ++i) p[i] = static_cast<std::uint8_t>(std::clamp(p[i] + bank[i], 0, 255));
+    const std::size_t off = h % (m.noise_pos.size() - n);
+    const int len = static_cast<int>(n);
+    cv::Mat px(1, len, CV_8U, raw_bgr.data);  // continuous: created above
+    cv::add(px, cv::Mat(1, len, CV_8U, m.noise_pos.data() + off), px);
+    cv::subtract(px, cv::Mat(1, len, CV_8U, m.noise_neg.data() + off), px);
   }
   if (fx.jpeg_quality > 0) {
     cv::imencode(".jpg", raw_bgr, m.jpeg, {cv::IMWRITE_JPEG_QUALITY, std::clamp(fx.jpeg_quality, 1, 100)});
