@@ -79,6 +79,10 @@ struct Rays {
     float tan_el;
     float foot;       // angular pixel size (rad), vertical surfaces
     float foot_flat;  // ... on floor, ceiling and tops (grazing)
+    // Fixed by the geometry alone (see finish()): where the ray meets the
+    // floor or ceiling (infinity when level) and that texture's mip level there.
+    float t_end;
+    int flat_lvl;
   };
   std::vector<Ray> rays;
   int bins = 0;
@@ -104,7 +108,7 @@ struct Rays {
   void add(int pixel, double az_rad, double el_rad, double foot) {
     const double s = std::max(std::abs(std::sin(el_rad)), 0.15);
     rays.push_back({pixel, binOf(az_rad), static_cast<float>(std::tan(el_rad)), static_cast<float>(foot),
-                    static_cast<float>(foot / s)});
+                    static_cast<float>(foot / s), kInf, 0});
   }
 };
 
@@ -119,16 +123,31 @@ inline int floorLog2(float x) {
   return static_cast<int>((std::bit_cast<std::uint32_t>(x) >> 23) & 0xFF) - 127;
 }
 
-inline const std::uint8_t* sampleTexture(const MipTexture& t, float u_m, float v_m, float foot_m) {
+inline int mipLevel(const MipTexture& t, float foot_m) {
   const float texels = foot_m * t.levels[0].tpm_u;
-  int lvl = texels > 1.0f ? floorLog2(texels) : 0;
-  lvl = std::min(lvl, t.count - 1);
-  const MipLevel& l = t.levels[static_cast<std::size_t>(lvl)];
+  const int lvl = texels > 1.0f ? floorLog2(texels) : 0;
+  return std::min(lvl, t.count - 1);
+}
+
+inline const std::uint8_t* texelAt(const MipLevel& l, float u_m, float v_m) {
   // Truncation, not floor: a one-texel seam at 0 is invisible and floor is a libm call here.
   const int iu = static_cast<int>(u_m * l.tpm_u) & l.mask_u;
   const int iv = static_cast<int>(v_m * l.tpm_v) & l.mask_v;
   return l.data + static_cast<std::size_t>(iv) * l.step + 3 * iu;
 }
+
+inline const std::uint8_t* sampleTexture(const MipTexture& t, float u_m, float v_m, float foot_m) {
+  return texelAt(t.levels[static_cast<std::size_t>(mipLevel(t, foot_m))], u_m, v_m);
+}
+
+// What the per-pixel resolve reads of a primitive, packed (one cache line for a few).
+struct Surface {
+  float z0, z1;
+  float gain;
+  float noise_du, noise_dv;
+  bool anomaly;
+  const MipTexture* tex;
+};
 
 inline std::uint8_t sat(float v) { return static_cast<std::uint8_t>(std::min(v, 255.0f)); }
 
@@ -142,9 +161,11 @@ struct WorldRenderer::Impl {
   std::vector<MipTexture> textures;
   std::vector<Prim> statics;
   std::vector<Prim> prims;  // statics + this frame's dynamic objects
+  std::vector<Surface> surfaces;  // per prim, what shading reads
   std::vector<float> detail;  // kNoiseSide^2 multiplicative surface detail
   std::vector<Bin> bins;
   std::vector<double> dir_x, dir_y;
+  std::vector<float> fdir_x, fdir_y;  // the same, as shading uses them
   Rays raw_rays, pano_rays, equi_rays;
   // The shaded raw frame: the mount and the camera's reflection are painted
   // once; every frame rewrites the whole ring, so no per-frame background copy.
@@ -315,6 +336,21 @@ struct WorldRenderer::Impl {
     }
     raw_rays.rays = std::move(rays);
     vignette = std::move(vig);
+    finish(raw_rays);
+  }
+
+  // Fills what of each ray depends on the fixed geometry only: the floor or
+  // ceiling distance and the mip level of that texture there.
+  void finish(Rays& r) const {
+    const float cam = static_cast<float>(kCameraHeightM);
+    const float ceil_h = static_cast<float>(world.ceiling_height_m);
+    const MipTexture& floor_tex = textures[static_cast<std::size_t>(world.floor_texture)];
+    const MipTexture& ceil_tex = textures[static_cast<std::size_t>(world.ceiling_texture)];
+    for (Rays::Ray& ray : r.rays) {
+      const float te = ray.tan_el;
+      ray.t_end = te < 0.0f ? cam / -te : (te > 0.0f ? (ceil_h - cam) / te : kInf);
+      ray.flat_lvl = ray.t_end < kInf ? mipLevel(te < 0.0f ? floor_tex : ceil_tex, ray.t_end * ray.foot_flat) : 0;
+    }
   }
 
   void preparePanorama(const dsp::PanoramaSpec& spec) {
@@ -332,6 +368,7 @@ struct WorldRenderer::Impl {
     for (int v = 0; v < spec.height; ++v)
       for (int u = 0; u < spec.width; ++u)
         r.add(v * spec.width + u, spec.azimuthDeg(u) * kDegToRad, spec.elevationDeg(v) * kDegToRad, foot);
+    finish(r);
   }
 
   void prepareEquirect(cv::Size size) {
@@ -348,6 +385,7 @@ struct WorldRenderer::Impl {
         r.add(y * size.width + x, az * kDegToRad, el * kDegToRad, foot);
       }
     }
+    finish(r);
   }
 
   void placeDynamics(double t_s) {
@@ -378,6 +416,11 @@ struct WorldRenderer::Impl {
       Prim p = fromShape(s);
       p.anomaly = true;
       prims.push_back(p);
+    }
+    surfaces.resize(prims.size());
+    for (std::size_t i = 0; i < prims.size(); ++i) {
+      const Prim& p = prims[i];
+      surfaces[i] = {p.z0, p.z1, p.gain, p.noise_du, p.noise_dv, p.anomaly, &textures[static_cast<std::size_t>(p.tex)]};
     }
   }
 
@@ -491,6 +534,8 @@ struct WorldRenderer::Impl {
     bins.resize(static_cast<std::size_t>(n));
     dir_x.resize(static_cast<std::size_t>(n));
     dir_y.resize(static_cast<std::size_t>(n));
+    fdir_x.resize(static_cast<std::size_t>(n));
+    fdir_y.resize(static_cast<std::size_t>(n));
     const double ch = std::cos(pose.heading_rad);
     const double sh = std::sin(pose.heading_rad);
     for (std::size_t k = 0; k < static_cast<std::size_t>(n); ++k) {
@@ -498,6 +543,8 @@ struct WorldRenderer::Impl {
       bins[k].limit = kInf;
       dir_x[k] = ch * rays.cos_az[k] - sh * rays.sin_az[k];
       dir_y[k] = sh * rays.cos_az[k] + ch * rays.sin_az[k];
+      fdir_x[k] = static_cast<float>(dir_x[k]);
+      fdir_y[k] = static_cast<float>(dir_y[k]);
     }
     const double bin_rad = 2.0 * kPi / n;
     for (std::size_t i = 0; i < prims.size(); ++i) {
@@ -526,105 +573,124 @@ struct WorldRenderer::Impl {
   // level before `extra_gain`, for the auto gain.
   double shade(const Rays& rays, const Pose2D& pose, cv::Mat& out, cv::Mat* mask, const float* gains,
                float extra_gain) {
+    if (mask != nullptr) return gains != nullptr ? shadeAll<true, true>(rays, pose, out, mask, gains, extra_gain)
+                                                 : shadeAll<true, false>(rays, pose, out, mask, gains, extra_gain);
+    return gains != nullptr ? shadeAll<false, true>(rays, pose, out, mask, gains, extra_gain)
+                            : shadeAll<false, false>(rays, pose, out, mask, gains, extra_gain);
+  }
+
+  template <bool kMask, bool kGains>
+  double shadeAll(const Rays& rays, const Pose2D& pose, cv::Mat& out, cv::Mat* mask, const float* gains,
+                  float extra_gain) {
     const float cam = static_cast<float>(kCameraHeightM);
-    const float ceil_h = static_cast<float>(world.ceiling_height_m);
     const float ox = static_cast<float>(pose.x_m);
     const float oy = static_cast<float>(pose.y_m);
     const float light = static_cast<float>(scenario.light_gain);
     const bool lamp_off = scenario.lamp_off;
     const LampRegion& lamp = world.lamp;
     const float lamp_edge = static_cast<float>(std::max(lamp.edge_m, 1e-3));
+    const float lamp_x0 = static_cast<float>(lamp.min.x_m), lamp_x1 = static_cast<float>(lamp.max.x_m);
+    const float lamp_y0 = static_cast<float>(lamp.min.y_m), lamp_y1 = static_cast<float>(lamp.max.y_m);
+    const float lamp_gain = static_cast<float>(lamp.off_gain);
     const MipTexture& floor_tex = textures[static_cast<std::size_t>(world.floor_texture)];
     const MipTexture& ceil_tex = textures[static_cast<std::size_t>(world.ceiling_texture)];
+    const float* detail_data = detail.data();
+    const Bin* bin_data = bins.data();
+    const float* fdx = fdir_x.data();
+    const float* fdy = fdir_y.data();
+    const Surface* surf = surfaces.data();
     std::uint8_t* out_data = out.data;
-    std::uint8_t* mask_data = mask != nullptr ? mask->data : nullptr;
+    std::uint8_t* mask_data = kMask ? mask->data : nullptr;
+    const Rays::Ray* ray_data = rays.rays.data();
+    const std::size_t count = rays.rays.size();
     double total_green = 0.0;
-    float green_sum = 0.0f;  // flushed every 256 rays: float precision, double range
-    for (std::size_t i = 0; i < rays.rays.size(); ++i) {
-      if ((i & 255u) == 0) {
-        total_green += green_sum;
-        green_sum = 0.0f;
-      }
-      const Rays::Ray& ray = rays.rays[i];
-      const auto b = static_cast<std::size_t>(ray.bin);
-      const Bin& bin = bins[b];
-      const float dx = static_cast<float>(dir_x[b]);
-      const float dy = static_cast<float>(dir_y[b]);
-      const float te = ray.tan_el;
-      const float t_end = te < 0.0f ? cam / -te : (te > 0.0f ? (ceil_h - cam) / te : kInf);
-      const std::uint8_t* texel = nullptr;
-      float gain = 1.0f;
-      float hit_t = t_end;
-      float nu = 0, nv = 0;  // detail coordinates (m)
-      bool anomaly = false;
-      for (int j = 0; j < bin.count; ++j) {
-        const Hit& h = bin.hits[static_cast<std::size_t>(j)];
-        if (h.t_in >= t_end) break;
-        const Prim& p = prims[static_cast<std::size_t>(h.prim)];
-        const float z = cam + h.t_in * te;
-        const MipTexture& tex = textures[static_cast<std::size_t>(p.tex)];
-        if (z >= p.z0 && z <= p.z1) {
-          texel = sampleTexture(tex, h.u_m, p.z1 - z, h.t_in * ray.foot);
-          gain = h.shade * p.gain;
-          hit_t = h.t_in;
-          nu = h.u_m + p.noise_du;
-          nv = z + p.noise_dv;
-        } else if (te < 0.0f && z > p.z1 && p.z1 < cam) {  // the top, seen from above
-          const float t = (p.z1 - cam) / te;
-          if (t > h.t_out) continue;
-          const float x = ox + t * dx, y = oy + t * dy;
-          texel = sampleTexture(tex, x, y, t * ray.foot_flat);
-          gain = p.gain;
-          hit_t = t;
-          nu = x + p.noise_du;
-          nv = y + p.noise_dv;
-        } else if (te > 0.0f && z < p.z0 && p.z0 > cam) {  // the underside, seen from below
-          const float t = (p.z0 - cam) / te;
-          if (t > h.t_out) continue;
-          const float x = ox + t * dx, y = oy + t * dy;
-          texel = sampleTexture(tex, x, y, t * ray.foot_flat);
-          gain = 0.6f * p.gain;
-          hit_t = t;
-          nu = x + p.noise_du;
-          nv = y + p.noise_dv;
-        } else {
-          continue;
+    // Green summed in float per 256 rays, flushed to double: float precision, double range.
+    for (std::size_t chunk = 0; chunk < count; chunk += 256) {
+      const std::size_t chunk_end = std::min(count, chunk + 256);
+      float green_sum = 0.0f;
+      for (std::size_t i = chunk; i < chunk_end; ++i) {
+        const Rays::Ray& ray = ray_data[i];
+        const auto b = static_cast<std::size_t>(ray.bin);
+        const Bin& bin = bin_data[b];
+        const float dx = fdx[b];
+        const float dy = fdy[b];
+        const float te = ray.tan_el;
+        const float t_end = ray.t_end;
+        const std::uint8_t* texel = nullptr;
+        float gain = 1.0f;
+        float hit_t = t_end;
+        float nu = 0, nv = 0;  // detail coordinates (m)
+        bool anomaly = false;
+        for (int j = 0; j < bin.count; ++j) {
+          const Hit& h = bin.hits[static_cast<std::size_t>(j)];
+          if (h.t_in >= t_end) break;
+          const Surface& p = surf[h.prim];
+          const float z = cam + h.t_in * te;
+          if (z >= p.z0 && z <= p.z1) {
+            texel = sampleTexture(*p.tex, h.u_m, p.z1 - z, h.t_in * ray.foot);
+            gain = h.shade * p.gain;
+            hit_t = h.t_in;
+            nu = h.u_m + p.noise_du;
+            nv = z + p.noise_dv;
+          } else if (te < 0.0f && z > p.z1 && p.z1 < cam) {  // the top, seen from above
+            const float t = (p.z1 - cam) / te;
+            if (t > h.t_out) continue;
+            const float x = ox + t * dx, y = oy + t * dy;
+            texel = sampleTexture(*p.tex, x, y, t * ray.foot_flat);
+            gain = p.gain;
+            hit_t = t;
+            nu = x + p.noise_du;
+            nv = y + p.noise_dv;
+          } else if (te > 0.0f && z < p.z0 && p.z0 > cam) {  // the underside, seen from below
+            const float t = (p.z0 - cam) / te;
+            if (t > h.t_out) continue;
+            const float x = ox + t * dx, y = oy + t * dy;
+            texel = sampleTexture(*p.tex, x, y, t * ray.foot_flat);
+            gain = 0.6f * p.gain;
+            hit_t = t;
+            nu = x + p.noise_du;
+            nv = y + p.noise_dv;
+          } else {
+            continue;
+          }
+          anomaly = p.anomaly;
+          break;
         }
-        anomaly = p.anomaly;
-        break;
-      }
-      if (texel == nullptr) {
-        if (!(t_end < kInf)) {
-          std::memset(out_data + 3 * ray.pixel, 0, 3);
-          if (mask_data != nullptr) mask_data[ray.pixel] = 0;
-          continue;
+        if (texel == nullptr) {
+          if (!(t_end < kInf)) {
+            std::memset(out_data + 3 * ray.pixel, 0, 3);
+            if constexpr (kMask) mask_data[ray.pixel] = 0;
+            continue;
+          }
+          const float x = ox + t_end * dx, y = oy + t_end * dy;
+          const MipTexture& flat = te < 0.0f ? floor_tex : ceil_tex;
+          texel = texelAt(flat.levels[static_cast<std::size_t>(ray.flat_lvl)], x, y);
+          gain = te < 0.0f ? 0.9f : 1.0f;
+          nu = x;
+          nv = y;
         }
-        const float x = ox + t_end * dx, y = oy + t_end * dy;
-        texel = sampleTexture(te < 0.0f ? floor_tex : ceil_tex, x, y, t_end * ray.foot_flat);
-        gain = te < 0.0f ? 0.9f : 1.0f;
-        nu = x;
-        nv = y;
+        const int du = static_cast<int>((nu + 1000.0f) * kNoiseTexelsPerM) & (kNoiseSide - 1);
+        const int dv = static_cast<int>((nv + 1000.0f) * kNoiseTexelsPerM) & (kNoiseSide - 1);
+        gain *= light * detail_data[dv * kNoiseSide + du];
+        if (lamp_off) {
+          const float x = ox + hit_t * dx, y = oy + hit_t * dy;
+          const float ex = std::max({lamp_x0 - x, 0.0f, x - lamp_x1});
+          const float ey = std::max({lamp_y0 - y, 0.0f, y - lamp_y1});
+          const float f = std::min(std::hypot(ex, ey) / lamp_edge, 1.0f);
+          gain *= lamp_gain + (1.0f - lamp_gain) * f;
+        }
+        const float t0 = texel[0], t1 = texel[1], t2 = texel[2];
+        green_sum += t1 * gain;
+        if constexpr (kGains) gain *= gains[i] * extra_gain;
+        std::uint8_t* o = out_data + 3 * ray.pixel;
+        o[0] = sat(t0 * gain + 0.5f);
+        o[1] = sat(t1 * gain + 0.5f);
+        o[2] = sat(t2 * gain + 0.5f);
+        if constexpr (kMask) mask_data[ray.pixel] = anomaly ? 255 : 0;
       }
-      const int du = static_cast<int>((nu + 1000.0f) * kNoiseTexelsPerM) & (kNoiseSide - 1);
-      const int dv = static_cast<int>((nv + 1000.0f) * kNoiseTexelsPerM) & (kNoiseSide - 1);
-      gain *= light * detail[static_cast<std::size_t>(dv * kNoiseSide + du)];
-      if (lamp_off) {
-        const float x = ox + hit_t * dx, y = oy + hit_t * dy;
-        const float ex = std::max({static_cast<float>(lamp.min.x_m) - x, 0.0f, x - static_cast<float>(lamp.max.x_m)});
-        const float ey = std::max({static_cast<float>(lamp.min.y_m) - y, 0.0f, y - static_cast<float>(lamp.max.y_m)});
-        const float f = std::min(std::hypot(ex, ey) / lamp_edge, 1.0f);
-        gain *= static_cast<float>(lamp.off_gain) + (1.0f - static_cast<float>(lamp.off_gain)) * f;
-      }
-      green_sum += texel[1] * gain;
-      if (gains != nullptr) gain *= gains[i] * extra_gain;
-      std::uint8_t* o = out_data + 3 * ray.pixel;
-      o[0] = sat(texel[0] * gain + 0.5f);
-      o[1] = sat(texel[1] * gain + 0.5f);
-      o[2] = sat(texel[2] * gain + 0.5f);
-      if (mask_data != nullptr) mask_data[ray.pixel] = anomaly ? 255 : 0;
+      total_green += green_sum;
     }
-    total_green += green_sum;
-    return rays.rays.empty() ? 0.0 : total_green / static_cast<double>(rays.rays.size());
+    return count == 0 ? 0.0 : total_green / static_cast<double>(count);
   }
 };
 
