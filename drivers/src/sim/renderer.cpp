@@ -149,7 +149,12 @@ struct Surface {
   const MipTexture* tex;
 };
 
-inline std::uint8_t sat(float v) { return static_cast<std::uint8_t>(std::min(v, 255.0f)); }
+// sat(texel * gain + 0.5f) for texel in 0..255 and gain >= 0, branch-free:
+// the caller caps the gain at 256 (any texel >= 1 saturates there already,
+// texel 0 stays 0), so the product fits an int and min() is a cmov.
+inline std::uint8_t satCapped(float texel, float capped_gain) {
+  return static_cast<std::uint8_t>(std::min(static_cast<int>(texel * capped_gain + 0.5f), 255));
+}
 
 }  // namespace
 
@@ -682,10 +687,11 @@ struct WorldRenderer::Impl {
         const float t0 = texel[0], t1 = texel[1], t2 = texel[2];
         green_sum += t1 * gain;
         if constexpr (kGains) gain *= gains[i] * extra_gain;
+        gain = std::min(gain, 256.0f);
         std::uint8_t* o = out_data + 3 * ray.pixel;
-        o[0] = sat(t0 * gain + 0.5f);
-        o[1] = sat(t1 * gain + 0.5f);
-        o[2] = sat(t2 * gain + 0.5f);
+        o[0] = satCapped(t0, gain);
+        o[1] = satCapped(t1, gain);
+        o[2] = satCapped(t2, gain);
         if constexpr (kMask) mask_data[ray.pixel] = anomaly ? 255 : 0;
       }
       total_green += green_sum;
