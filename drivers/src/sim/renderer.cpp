@@ -79,12 +79,22 @@ struct Rays {
     float tan_el;
     float foot;       // angular pixel size (rad), vertical surfaces
     float foot_flat;  // ... on floor, ceiling and tops (grazing)
-    // Fixed by the geometry alone (see finish()): where the ray meets the
-    // floor or ceiling (infinity when level) and that texture's mip level there.
-    float t_end;
-    int flat_lvl;
   };
-  std::vector<Ray> rays;
+  std::vector<Ray> rays;  // while building; finish() moves them into px and foot_flat
+  // What shading reads per pixel, in shading order (24 bytes: the stream is
+  // the bulk of the frame's memory traffic).
+  struct Px {
+    std::uint32_t pixel;
+    std::uint16_t bin;
+    std::uint8_t flat_lvl;  // mip level of the floor or ceiling texture at t_end
+    std::uint8_t pad;
+    float tan_el;
+    float t_end;  // where the ray meets the floor or ceiling; infinity when level
+    float foot;
+    float gain;   // vignetting (raw), else 1
+  };
+  std::vector<Px> px;
+  std::vector<float> foot_flat;  // per px; read only for tops and undersides
   int bins = 0;
   std::vector<double> cos_az, sin_az;  // robot-relative bin directions
   cv::Size size;
@@ -108,7 +118,7 @@ struct Rays {
   void add(int pixel, double az_rad, double el_rad, double foot) {
     const double s = std::max(std::abs(std::sin(el_rad)), 0.15);
     rays.push_back({pixel, binOf(az_rad), static_cast<float>(std::tan(el_rad)), static_cast<float>(foot),
-                    static_cast<float>(foot / s), kInf, 0});
+                    static_cast<float>(foot / s)});
   }
 };
 
@@ -175,11 +185,7 @@ struct WorldRenderer::Impl {
   // The shaded raw frame: the mount and the camera's reflection are painted
   // once; every frame rewrites the whole ring, so no per-frame background copy.
   cv::Mat raw_frame;
-  std::vector<float> vignette;     // per raw ray
-  // Sensor noise bank (twice the frame, read at a per-frame offset), split
-  // into its positive and negative parts: clamp(p + n, 0, 255) is then one
-  // saturating add and one saturating subtract (vectorised by OpenCV).
-  std::vector<std::uint8_t> noise_pos, noise_neg;
+  std::vector<std::int8_t> noise;  // sensor noise bank, offset per frame
   std::vector<std::uint8_t> jpeg;
   double agc_gain = 1.0;
   Prim suitcase, person;
@@ -266,17 +272,13 @@ struct WorldRenderer::Impl {
     }
     // Sensor noise bank: twice the frame, read at a per-frame offset.
     const std::size_t n = static_cast<std::size_t>(raw_size.area()) * 3;
-    noise_pos.resize(2 * n);
-    noise_neg.resize(2 * n);
-    cv::Mat bank(1, static_cast<int>(2 * n), CV_32F);
+    noise.resize(2 * n);
+    cv::Mat bank(1, static_cast<int>(noise.size()), CV_32F);
     rng.fill(bank, cv::RNG::NORMAL, 0.0, 1.0);
     const double sigma = scenario.effects.noise_sigma;
     const float* g = bank.ptr<float>();
-    for (std::size_t i = 0; i < 2 * n; ++i) {
-      const long v = std::clamp(std::lround(sigma * g[i]), -127L, 127L);
-      noise_pos[i] = static_cast<std::uint8_t>(std::max(v, 0L));
-      noise_neg[i] = static_cast<std::uint8_t>(std::max(-v, 0L));
-    }
+    for (std::size_t i = 0; i < noise.size(); ++i)
+      noise[i] = static_cast<std::int8_t>(std::clamp(std::lround(sigma * g[i]), -127L, 127L));
   }
 
   void buildRawRays() {
@@ -301,7 +303,7 @@ struct WorldRenderer::Impl {
     raw_frame.create(raw_size, CV_8UC3);
     raw_frame.setTo(cv::Scalar(48, 48, 46));  // the mount around the mirror
     const double corner = std::hypot(raw_size.width, raw_size.height) * 0.5;
-    vignette.clear();
+    std::vector<float> vignette;  // per raw ray
     for (int y = 0; y < raw_size.height; ++y) {
       for (int x = 0; x < raw_size.width; ++x) {
         const double dx = x - m.cx_px;
@@ -340,22 +342,31 @@ struct WorldRenderer::Impl {
       vig[i] = vignette[order[i]];
     }
     raw_rays.rays = std::move(rays);
-    vignette = std::move(vig);
-    finish(raw_rays);
+    finish(raw_rays, &vig);
   }
 
   // Fills what of each ray depends on the fixed geometry only: the floor or
   // ceiling distance and the mip level of that texture there.
-  void finish(Rays& r) const {
+  // gains: per ray (vignetting), or null for 1.
+  void finish(Rays& r, const std::vector<float>* gains) const {
+    CV_Assert(r.bins <= 65536);
     const float cam = static_cast<float>(kCameraHeightM);
     const float ceil_h = static_cast<float>(world.ceiling_height_m);
     const MipTexture& floor_tex = textures[static_cast<std::size_t>(world.floor_texture)];
     const MipTexture& ceil_tex = textures[static_cast<std::size_t>(world.ceiling_texture)];
-    for (Rays::Ray& ray : r.rays) {
+    r.px.resize(r.rays.size());
+    r.foot_flat.resize(r.rays.size());
+    for (std::size_t i = 0; i < r.rays.size(); ++i) {
+      const Rays::Ray& ray = r.rays[i];
       const float te = ray.tan_el;
-      ray.t_end = te < 0.0f ? cam / -te : (te > 0.0f ? (ceil_h - cam) / te : kInf);
-      ray.flat_lvl = ray.t_end < kInf ? mipLevel(te < 0.0f ? floor_tex : ceil_tex, ray.t_end * ray.foot_flat) : 0;
+      const float t_end = te < 0.0f ? cam / -te : (te > 0.0f ? (ceil_h - cam) / te : kInf);
+      const int lvl = t_end < kInf ? mipLevel(te < 0.0f ? floor_tex : ceil_tex, t_end * ray.foot_flat) : 0;
+      r.px[i] = {static_cast<std::uint32_t>(ray.pixel), static_cast<std::uint16_t>(ray.bin),
+                 static_cast<std::uint8_t>(lvl), 0, te, t_end, ray.foot, gains != nullptr ? (*gains)[i] : 1.0f};
+      r.foot_flat[i] = ray.foot_flat;
     }
+    r.rays.clear();
+    r.rays.shrink_to_fit();
   }
 
   void preparePanorama(const dsp::PanoramaSpec& spec) {
@@ -373,7 +384,7 @@ struct WorldRenderer::Impl {
     for (int v = 0; v < spec.height; ++v)
       for (int u = 0; u < spec.width; ++u)
         r.add(v * spec.width + u, spec.azimuthDeg(u) * kDegToRad, spec.elevationDeg(v) * kDegToRad, foot);
-    finish(r);
+    finish(r, nullptr);
   }
 
   void prepareEquirect(cv::Size size) {
@@ -390,7 +401,7 @@ struct WorldRenderer::Impl {
         r.add(y * size.width + x, az * kDegToRad, el * kDegToRad, foot);
       }
     }
-    finish(r);
+    finish(r, nullptr);
   }
 
   void placeDynamics(double t_s) {
@@ -574,19 +585,17 @@ struct WorldRenderer::Impl {
   }
 
   // Shades every ray of `rays` into `out` (CV_8UC3); `mask` optional.
-  // gains: per-ray extra gain (vignetting), or null. Returns the mean green
-  // level before `extra_gain`, for the auto gain.
-  double shade(const Rays& rays, const Pose2D& pose, cv::Mat& out, cv::Mat* mask, const float* gains,
-               float extra_gain) {
-    if (mask != nullptr) return gains != nullptr ? shadeAll<true, true>(rays, pose, out, mask, gains, extra_gain)
-                                                 : shadeAll<true, false>(rays, pose, out, mask, gains, extra_gain);
-    return gains != nullptr ? shadeAll<false, true>(rays, pose, out, mask, gains, extra_gain)
-                            : shadeAll<false, false>(rays, pose, out, mask, gains, extra_gain);
+  // gains: apply the rays' own gains (vignetting) times `extra_gain`.
+  // Returns the mean green level before those, for the auto gain.
+  double shade(const Rays& rays, const Pose2D& pose, cv::Mat& out, cv::Mat* mask, bool gains, float extra_gain) {
+    if (mask != nullptr) return gains ? shadeAll<true, true>(rays, pose, out, mask, extra_gain)
+                                      : shadeAll<true, false>(rays, pose, out, mask, extra_gain);
+    return gains ? shadeAll<false, true>(rays, pose, out, mask, extra_gain)
+                 : shadeAll<false, false>(rays, pose, out, mask, extra_gain);
   }
 
   template <bool kMask, bool kGains>
-  double shadeAll(const Rays& rays, const Pose2D& pose, cv::Mat& out, cv::Mat* mask, const float* gains,
-                  float extra_gain) {
+  double shadeAll(const Rays& rays, const Pose2D& pose, cv::Mat& out, cv::Mat* mask, float extra_gain) {
     const float cam = static_cast<float>(kCameraHeightM);
     const float ox = static_cast<float>(pose.x_m);
     const float oy = static_cast<float>(pose.y_m);
@@ -606,15 +615,16 @@ struct WorldRenderer::Impl {
     const Surface* surf = surfaces.data();
     std::uint8_t* out_data = out.data;
     std::uint8_t* mask_data = kMask ? mask->data : nullptr;
-    const Rays::Ray* ray_data = rays.rays.data();
-    const std::size_t count = rays.rays.size();
+    const Rays::Px* ray_data = rays.px.data();
+    const float* foot_flat = rays.foot_flat.data();
+    const std::size_t count = rays.px.size();
     double total_green = 0.0;
     // Green summed in float per 256 rays, flushed to double: float precision, double range.
     for (std::size_t chunk = 0; chunk < count; chunk += 256) {
       const std::size_t chunk_end = std::min(count, chunk + 256);
       float green_sum = 0.0f;
       for (std::size_t i = chunk; i < chunk_end; ++i) {
-        const Rays::Ray& ray = ray_data[i];
+        const Rays::Px& ray = ray_data[i];
         const auto b = static_cast<std::size_t>(ray.bin);
         const Bin& bin = bin_data[b];
         const float dx = fdx[b];
@@ -641,7 +651,7 @@ struct WorldRenderer::Impl {
             const float t = (p.z1 - cam) / te;
             if (t > h.t_out) continue;
             const float x = ox + t * dx, y = oy + t * dy;
-            texel = sampleTexture(*p.tex, x, y, t * ray.foot_flat);
+            texel = sampleTexture(*p.tex, x, y, t * foot_flat[i]);
             gain = p.gain;
             hit_t = t;
             nu = x + p.noise_du;
@@ -650,7 +660,7 @@ struct WorldRenderer::Impl {
             const float t = (p.z0 - cam) / te;
             if (t > h.t_out) continue;
             const float x = ox + t * dx, y = oy + t * dy;
-            texel = sampleTexture(*p.tex, x, y, t * ray.foot_flat);
+            texel = sampleTexture(*p.tex, x, y, t * foot_flat[i]);
             gain = 0.6f * p.gain;
             hit_t = t;
             nu = x + p.noise_du;
@@ -686,7 +696,7 @@ struct WorldRenderer::Impl {
         }
         const float t0 = texel[0], t1 = texel[1], t2 = texel[2];
         green_sum += t1 * gain;
-        if constexpr (kGains) gain *= gains[i] * extra_gain;
+        if constexpr (kGains) gain *= ray.gain * extra_gain;
         gain = std::min(gain, 256.0f);
         std::uint8_t* o = out_data + 3 * ray.pixel;
         o[0] = satCapped(t0, gain);
@@ -738,7 +748,7 @@ void WorldRenderer::renderRaw(const Pose2D& pose, double t_s, cv::Mat& raw_bgr) 
   m.placeDynamics(t_s);
   m.castBins(m.raw_rays, pose);
   const float agc = static_cast<float>(fx.auto_gain ? m.agc_gain : 1.0);
-  const double mean = m.shade(m.raw_rays, pose, m.raw_frame, nullptr, m.vignette.data(), agc);
+  const double mean = m.shade(m.raw_rays, pose, m.raw_frame, nullptr, true, agc);
   if (fx.auto_gain && mean > 1.0) {
     // Steer towards the target in log space, as webcam AGC loops do (with a lag).
     const double wanted = std::clamp(fx.agc_target_mean / mean, 0.25, 4.0);
@@ -755,11 +765,9 @@ void WorldRenderer::renderRaw(const Pose2D& pose, double t_s, cv::Mat& raw_bgr) 
   if (fx.noise_sigma > 0.0) {
     const std::size_t n = static_cast<std::size_t>(m.raw_size.area()) * 3;
     const std::uint64_t h = mix(m.scenario.seed ^ mix(std::bit_cast<std::uint64_t>(t_s)));
-    const std::size_t off = h % (m.noise_pos.size() - n);
-    const int len = static_cast<int>(n);
-    cv::Mat px(1, len, CV_8U, raw_bgr.data);  // continuous: created above
-    cv::add(px, cv::Mat(1, len, CV_8U, m.noise_pos.data() + off), px);
-    cv::subtract(px, cv::Mat(1, len, CV_8U, m.noise_neg.data() + off), px);
+    const std::int8_t* bank = m.noise.data() + h % (m.noise.size() - n);
+    std::uint8_t* p = raw_bgr.data;  // continuous: created above
+    for (std::size_t i = 0; i < n; ++i) p[i] = static_cast<std::uint8_t>(std::clamp(p[i] + bank[i], 0, 255));
   }
   if (fx.jpeg_quality > 0) {
     cv::imencode(".jpg", raw_bgr, m.jpeg, {cv::IMWRITE_JPEG_QUALITY, std::clamp(fx.jpeg_quality, 1, 100)});
@@ -776,7 +784,7 @@ void WorldRenderer::renderPanorama(const Pose2D& pose, double t_s, const dsp::Pa
   m.castBins(m.pano_rays, pose);
   pano_bgr.create(spec.height, spec.width, CV_8UC3);
   if (truth_mask != nullptr) truth_mask->create(spec.height, spec.width, CV_8UC1);
-  m.shade(m.pano_rays, pose, pano_bgr, truth_mask, nullptr, 1.0f);
+  m.shade(m.pano_rays, pose, pano_bgr, truth_mask, false, 1.0f);
 }
 
 void WorldRenderer::renderEquirect(const Pose2D& pose, double t_s, cv::Size size, cv::Mat& equirect_bgr) {
@@ -786,7 +794,7 @@ void WorldRenderer::renderEquirect(const Pose2D& pose, double t_s, cv::Size size
   m.placeDynamics(t_s);
   m.castBins(m.equi_rays, pose);
   equirect_bgr.create(size, CV_8UC3);
-  m.shade(m.equi_rays, pose, equirect_bgr, nullptr, nullptr, 1.0f);
+  m.shade(m.equi_rays, pose, equirect_bgr, nullptr, false, 1.0f);
 }
 
 }  // namespace vigil::drivers::sim
