@@ -620,9 +620,14 @@ struct WorldRenderer::Impl {
     const std::size_t count = rays.px.size();
     double total_green = 0.0;
     // Green summed in float per 256 rays, flushed to double: float precision, double range.
+    // Two passes per chunk: resolve every ray to a texel and a gain, then
+    // write them out. The texel loads and stores of many rays are then in
+    // flight together instead of each waiting behind its own resolve.
+    static constexpr std::uint8_t kBlack[3] = {0, 0, 0};  // level rays: 0 * gain -> 0, adds 0 to the sum
+    std::array<const std::uint8_t*, 256> texels;
+    std::array<float, 256> texel_gains;
     for (std::size_t chunk = 0; chunk < count; chunk += 256) {
       const std::size_t chunk_end = std::min(count, chunk + 256);
-      float green_sum = 0.0f;
       for (std::size_t i = chunk; i < chunk_end; ++i) {
         const Rays::Px& ray = ray_data[i];
         const auto b = static_cast<std::size_t>(ray.bin);
@@ -673,7 +678,8 @@ struct WorldRenderer::Impl {
         }
         if (texel == nullptr) {
           if (!(t_end < kInf)) {
-            std::memset(out_data + 3 * ray.pixel, 0, 3);
+            texels[i - chunk] = kBlack;
+            texel_gains[i - chunk] = 1.0f;
             if constexpr (kMask) mask_data[ray.pixel] = 0;
             continue;
           }
@@ -694,6 +700,15 @@ struct WorldRenderer::Impl {
           const float f = std::min(std::hypot(ex, ey) / lamp_edge, 1.0f);
           gain *= lamp_gain + (1.0f - lamp_gain) * f;
         }
+        texels[i - chunk] = texel;
+        texel_gains[i - chunk] = gain;
+        if constexpr (kMask) mask_data[ray.pixel] = anomaly ? 255 : 0;
+      }
+      float green_sum = 0.0f;
+      for (std::size_t i = chunk; i < chunk_end; ++i) {
+        const Rays::Px& ray = ray_data[i];
+        const std::uint8_t* texel = texels[i - chunk];
+        float gain = texel_gains[i - chunk];
         const float t0 = texel[0], t1 = texel[1], t2 = texel[2];
         green_sum += t1 * gain;
         if constexpr (kGains) gain *= ray.gain * extra_gain;
@@ -702,7 +717,6 @@ struct WorldRenderer::Impl {
         o[0] = satCapped(t0, gain);
         o[1] = satCapped(t1, gain);
         o[2] = satCapped(t2, gain);
-        if constexpr (kMask) mask_data[ray.pixel] = anomaly ? 255 : 0;
       }
       total_green += green_sum;
     }
