@@ -80,7 +80,21 @@ struct Rays {
     float foot;       // angular pixel size (rad), vertical surfaces
     float foot_flat;  // ... on floor, ceiling and tops (grazing)
   };
-  std::vector<Ray> rays;
+  std::vector<Ray> rays;  // while building; finish() moves them into px and foot_flat
+  // What shading reads per pixel, in shading order (24 bytes: the stream is
+  // the bulk of the frame's memory traffic).
+  struct Px {
+    std::uint32_t pixel;
+    std::uint16_t bin;
+    std::uint8_t flat_lvl;  // mip level of the floor or ceiling texture at t_end
+    std::uint8_t pad;
+    float tan_el;
+    float t_end;  // where the ray meets the floor or ceiling; infinity when level
+    float foot;
+    float gain;   // vignetting (raw), else 1
+  };
+  std::vector<Px> px;
+  std::vector<float> foot_flat;  // per px; read only for tops and undersides
   int bins = 0;
   std::vector<double> cos_az, sin_az;  // robot-relative bin directions
   cv::Size size;
@@ -119,18 +133,38 @@ inline int floorLog2(float x) {
   return static_cast<int>((std::bit_cast<std::uint32_t>(x) >> 23) & 0xFF) - 127;
 }
 
-inline const std::uint8_t* sampleTexture(const MipTexture& t, float u_m, float v_m, float foot_m) {
+inline int mipLevel(const MipTexture& t, float foot_m) {
   const float texels = foot_m * t.levels[0].tpm_u;
-  int lvl = texels > 1.0f ? floorLog2(texels) : 0;
-  lvl = std::min(lvl, t.count - 1);
-  const MipLevel& l = t.levels[static_cast<std::size_t>(lvl)];
+  const int lvl = texels > 1.0f ? floorLog2(texels) : 0;
+  return std::min(lvl, t.count - 1);
+}
+
+inline const std::uint8_t* texelAt(const MipLevel& l, float u_m, float v_m) {
   // Truncation, not floor: a one-texel seam at 0 is invisible and floor is a libm call here.
   const int iu = static_cast<int>(u_m * l.tpm_u) & l.mask_u;
   const int iv = static_cast<int>(v_m * l.tpm_v) & l.mask_v;
   return l.data + static_cast<std::size_t>(iv) * l.step + 3 * iu;
 }
 
-inline std::uint8_t sat(float v) { return static_cast<std::uint8_t>(std::min(v, 255.0f)); }
+inline const std::uint8_t* sampleTexture(const MipTexture& t, float u_m, float v_m, float foot_m) {
+  return texelAt(t.levels[static_cast<std::size_t>(mipLevel(t, foot_m))], u_m, v_m);
+}
+
+// What the per-pixel resolve reads of a primitive, packed (one cache line for a few).
+struct Surface {
+  float z0, z1;
+  float gain;
+  float noise_du, noise_dv;
+  bool anomaly;
+  const MipTexture* tex;
+};
+
+// sat(texel * gain + 0.5f) for texel in 0..255 and gain >= 0, branch-free:
+// the caller caps the gain at 256 (any texel >= 1 saturates there already,
+// texel 0 stays 0), so the product fits an int and min() is a cmov.
+inline std::uint8_t satCapped(float texel, float capped_gain) {
+  return static_cast<std::uint8_t>(std::min(static_cast<int>(texel * capped_gain + 0.5f), 255));
+}
 
 }  // namespace
 
@@ -142,14 +176,16 @@ struct WorldRenderer::Impl {
   std::vector<MipTexture> textures;
   std::vector<Prim> statics;
   std::vector<Prim> prims;  // statics + this frame's dynamic objects
+  std::vector<Surface> surfaces;  // per prim, what shading reads
   std::vector<float> detail;  // kNoiseSide^2 multiplicative surface detail
   std::vector<Bin> bins;
   std::vector<double> dir_x, dir_y;
+  std::vector<float> fdir_x, fdir_y;  // the same, as shading uses them
   Rays raw_rays, pano_rays, equi_rays;
-  cv::Mat raw_background;
-  std::vector<float> vignette;     // per raw ray
+  // The shaded raw frame: the mount and the camera's reflection are painted
+  // once; every frame rewrites the whole ring, so no per-frame background copy.
+  cv::Mat raw_frame;
   std::vector<std::int8_t> noise;  // sensor noise bank, offset per frame
-  cv::Mat raw_scratch;
   std::vector<std::uint8_t> jpeg;
   double agc_gain = 1.0;
   Prim suitcase, person;
@@ -240,8 +276,9 @@ struct WorldRenderer::Impl {
     cv::Mat bank(1, static_cast<int>(noise.size()), CV_32F);
     rng.fill(bank, cv::RNG::NORMAL, 0.0, 1.0);
     const double sigma = scenario.effects.noise_sigma;
+    const float* g = bank.ptr<float>();
     for (std::size_t i = 0; i < noise.size(); ++i)
-      noise[i] = static_cast<std::int8_t>(std::clamp(std::lround(sigma * bank.at<float>(0, static_cast<int>(i))), -127L, 127L));
+      noise[i] = static_cast<std::int8_t>(std::clamp(std::lround(sigma * g[i]), -127L, 127L));
   }
 
   void buildRawRays() {
@@ -263,17 +300,17 @@ struct WorldRenderer::Impl {
       return m.elevation_inner_deg +
              (m.elevation_outer_deg - m.elevation_inner_deg) * (static_cast<double>(i) - 1.0 + f) / kSteps;
     };
-    raw_background.create(raw_size, CV_8UC3);
-    raw_background.setTo(cv::Scalar(48, 48, 46));  // the mount around the mirror
+    raw_frame.create(raw_size, CV_8UC3);
+    raw_frame.setTo(cv::Scalar(48, 48, 46));  // the mount around the mirror
     const double corner = std::hypot(raw_size.width, raw_size.height) * 0.5;
-    vignette.clear();
+    std::vector<float> vignette;  // per raw ray
     for (int y = 0; y < raw_size.height; ++y) {
       for (int x = 0; x < raw_size.width; ++x) {
         const double dx = x - m.cx_px;
         const double dy = m.cy_px - y;
         const double r = std::hypot(dx, dy);
         if (r < m.r_inner_px) {
-          raw_background.at<cv::Vec3b>(y, x) = cv::Vec3b(14, 14, 16);  // the camera's own reflection
+          raw_frame.at<cv::Vec3b>(y, x) = cv::Vec3b(14, 14, 16);  // the camera's own reflection
           continue;
         }
         if (r > m.r_outer_px) continue;
@@ -305,7 +342,31 @@ struct WorldRenderer::Impl {
       vig[i] = vignette[order[i]];
     }
     raw_rays.rays = std::move(rays);
-    vignette = std::move(vig);
+    finish(raw_rays, &vig);
+  }
+
+  // Fills what of each ray depends on the fixed geometry only: the floor or
+  // ceiling distance and the mip level of that texture there.
+  // gains: per ray (vignetting), or null for 1.
+  void finish(Rays& r, const std::vector<float>* gains) const {
+    CV_Assert(r.bins <= 65536);
+    const float cam = static_cast<float>(kCameraHeightM);
+    const float ceil_h = static_cast<float>(world.ceiling_height_m);
+    const MipTexture& floor_tex = textures[static_cast<std::size_t>(world.floor_texture)];
+    const MipTexture& ceil_tex = textures[static_cast<std::size_t>(world.ceiling_texture)];
+    r.px.resize(r.rays.size());
+    r.foot_flat.resize(r.rays.size());
+    for (std::size_t i = 0; i < r.rays.size(); ++i) {
+      const Rays::Ray& ray = r.rays[i];
+      const float te = ray.tan_el;
+      const float t_end = te < 0.0f ? cam / -te : (te > 0.0f ? (ceil_h - cam) / te : kInf);
+      const int lvl = t_end < kInf ? mipLevel(te < 0.0f ? floor_tex : ceil_tex, t_end * ray.foot_flat) : 0;
+      r.px[i] = {static_cast<std::uint32_t>(ray.pixel), static_cast<std::uint16_t>(ray.bin),
+                 static_cast<std::uint8_t>(lvl), 0, te, t_end, ray.foot, gains != nullptr ? (*gains)[i] : 1.0f};
+      r.foot_flat[i] = ray.foot_flat;
+    }
+    r.rays.clear();
+    r.rays.shrink_to_fit();
   }
 
   void preparePanorama(const dsp::PanoramaSpec& spec) {
@@ -323,6 +384,7 @@ struct WorldRenderer::Impl {
     for (int v = 0; v < spec.height; ++v)
       for (int u = 0; u < spec.width; ++u)
         r.add(v * spec.width + u, spec.azimuthDeg(u) * kDegToRad, spec.elevationDeg(v) * kDegToRad, foot);
+    finish(r, nullptr);
   }
 
   void prepareEquirect(cv::Size size) {
@@ -339,6 +401,7 @@ struct WorldRenderer::Impl {
         r.add(y * size.width + x, az * kDegToRad, el * kDegToRad, foot);
       }
     }
+    finish(r, nullptr);
   }
 
   void placeDynamics(double t_s) {
@@ -369,6 +432,11 @@ struct WorldRenderer::Impl {
       Prim p = fromShape(s);
       p.anomaly = true;
       prims.push_back(p);
+    }
+    surfaces.resize(prims.size());
+    for (std::size_t i = 0; i < prims.size(); ++i) {
+      const Prim& p = prims[i];
+      surfaces[i] = {p.z0, p.z1, p.gain, p.noise_du, p.noise_dv, p.anomaly, &textures[static_cast<std::size_t>(p.tex)]};
     }
   }
 
@@ -482,6 +550,8 @@ struct WorldRenderer::Impl {
     bins.resize(static_cast<std::size_t>(n));
     dir_x.resize(static_cast<std::size_t>(n));
     dir_y.resize(static_cast<std::size_t>(n));
+    fdir_x.resize(static_cast<std::size_t>(n));
+    fdir_y.resize(static_cast<std::size_t>(n));
     const double ch = std::cos(pose.heading_rad);
     const double sh = std::sin(pose.heading_rad);
     for (std::size_t k = 0; k < static_cast<std::size_t>(n); ++k) {
@@ -489,6 +559,8 @@ struct WorldRenderer::Impl {
       bins[k].limit = kInf;
       dir_x[k] = ch * rays.cos_az[k] - sh * rays.sin_az[k];
       dir_y[k] = sh * rays.cos_az[k] + ch * rays.sin_az[k];
+      fdir_x[k] = static_cast<float>(dir_x[k]);
+      fdir_y[k] = static_cast<float>(dir_y[k]);
     }
     const double bin_rad = 2.0 * kPi / n;
     for (std::size_t i = 0; i < prims.size(); ++i) {
@@ -513,109 +585,142 @@ struct WorldRenderer::Impl {
   }
 
   // Shades every ray of `rays` into `out` (CV_8UC3); `mask` optional.
-  // gains: per-ray extra gain (vignetting), or null. Returns the mean green
-  // level before `extra_gain`, for the auto gain.
-  double shade(const Rays& rays, const Pose2D& pose, cv::Mat& out, cv::Mat* mask, const float* gains,
-               float extra_gain) {
+  // gains: apply the rays' own gains (vignetting) times `extra_gain`.
+  // Returns the mean green level before those, for the auto gain.
+  double shade(const Rays& rays, const Pose2D& pose, cv::Mat& out, cv::Mat* mask, bool gains, float extra_gain) {
+    if (mask != nullptr) return gains ? shadeAll<true, true>(rays, pose, out, mask, extra_gain)
+                                      : shadeAll<true, false>(rays, pose, out, mask, extra_gain);
+    return gains ? shadeAll<false, true>(rays, pose, out, mask, extra_gain)
+                 : shadeAll<false, false>(rays, pose, out, mask, extra_gain);
+  }
+
+  template <bool kMask, bool kGains>
+  double shadeAll(const Rays& rays, const Pose2D& pose, cv::Mat& out, cv::Mat* mask, float extra_gain) {
     const float cam = static_cast<float>(kCameraHeightM);
-    const float ceil_h = static_cast<float>(world.ceiling_height_m);
     const float ox = static_cast<float>(pose.x_m);
     const float oy = static_cast<float>(pose.y_m);
     const float light = static_cast<float>(scenario.light_gain);
     const bool lamp_off = scenario.lamp_off;
     const LampRegion& lamp = world.lamp;
     const float lamp_edge = static_cast<float>(std::max(lamp.edge_m, 1e-3));
+    const float lamp_x0 = static_cast<float>(lamp.min.x_m), lamp_x1 = static_cast<float>(lamp.max.x_m);
+    const float lamp_y0 = static_cast<float>(lamp.min.y_m), lamp_y1 = static_cast<float>(lamp.max.y_m);
+    const float lamp_gain = static_cast<float>(lamp.off_gain);
     const MipTexture& floor_tex = textures[static_cast<std::size_t>(world.floor_texture)];
     const MipTexture& ceil_tex = textures[static_cast<std::size_t>(world.ceiling_texture)];
+    const float* detail_data = detail.data();
+    const Bin* bin_data = bins.data();
+    const float* fdx = fdir_x.data();
+    const float* fdy = fdir_y.data();
+    const Surface* surf = surfaces.data();
     std::uint8_t* out_data = out.data;
-    std::uint8_t* mask_data = mask != nullptr ? mask->data : nullptr;
+    std::uint8_t* mask_data = kMask ? mask->data : nullptr;
+    const Rays::Px* ray_data = rays.px.data();
+    const float* foot_flat = rays.foot_flat.data();
+    const std::size_t count = rays.px.size();
     double total_green = 0.0;
-    float green_sum = 0.0f;  // flushed every 256 rays: float precision, double range
-    for (std::size_t i = 0; i < rays.rays.size(); ++i) {
-      if ((i & 255u) == 0) {
-        total_green += green_sum;
-        green_sum = 0.0f;
-      }
-      const Rays::Ray& ray = rays.rays[i];
-      const auto b = static_cast<std::size_t>(ray.bin);
-      const Bin& bin = bins[b];
-      const float dx = static_cast<float>(dir_x[b]);
-      const float dy = static_cast<float>(dir_y[b]);
-      const float te = ray.tan_el;
-      const float t_end = te < 0.0f ? cam / -te : (te > 0.0f ? (ceil_h - cam) / te : kInf);
-      const std::uint8_t* texel = nullptr;
-      float gain = 1.0f;
-      float hit_t = t_end;
-      float nu = 0, nv = 0;  // detail coordinates (m)
-      bool anomaly = false;
-      for (int j = 0; j < bin.count; ++j) {
-        const Hit& h = bin.hits[static_cast<std::size_t>(j)];
-        if (h.t_in >= t_end) break;
-        const Prim& p = prims[static_cast<std::size_t>(h.prim)];
-        const float z = cam + h.t_in * te;
-        const MipTexture& tex = textures[static_cast<std::size_t>(p.tex)];
-        if (z >= p.z0 && z <= p.z1) {
-          texel = sampleTexture(tex, h.u_m, p.z1 - z, h.t_in * ray.foot);
-          gain = h.shade * p.gain;
-          hit_t = h.t_in;
-          nu = h.u_m + p.noise_du;
-          nv = z + p.noise_dv;
-        } else if (te < 0.0f && z > p.z1 && p.z1 < cam) {  // the top, seen from above
-          const float t = (p.z1 - cam) / te;
-          if (t > h.t_out) continue;
-          const float x = ox + t * dx, y = oy + t * dy;
-          texel = sampleTexture(tex, x, y, t * ray.foot_flat);
-          gain = p.gain;
-          hit_t = t;
-          nu = x + p.noise_du;
-          nv = y + p.noise_dv;
-        } else if (te > 0.0f && z < p.z0 && p.z0 > cam) {  // the underside, seen from below
-          const float t = (p.z0 - cam) / te;
-          if (t > h.t_out) continue;
-          const float x = ox + t * dx, y = oy + t * dy;
-          texel = sampleTexture(tex, x, y, t * ray.foot_flat);
-          gain = 0.6f * p.gain;
-          hit_t = t;
-          nu = x + p.noise_du;
-          nv = y + p.noise_dv;
-        } else {
-          continue;
+    // Green summed in float per 256 rays, flushed to double: float precision, double range.
+    // Two passes per chunk: resolve every ray to a texel and a gain, then
+    // write them out. The texel loads and stores of many rays are then in
+    // flight together instead of each waiting behind its own resolve.
+    static constexpr std::uint8_t kBlack[3] = {0, 0, 0};  // level rays: 0 * gain -> 0, adds 0 to the sum
+    std::array<const std::uint8_t*, 256> texels;
+    std::array<float, 256> texel_gains;
+    for (std::size_t chunk = 0; chunk < count; chunk += 256) {
+      const std::size_t chunk_end = std::min(count, chunk + 256);
+      for (std::size_t i = chunk; i < chunk_end; ++i) {
+        const Rays::Px& ray = ray_data[i];
+        const auto b = static_cast<std::size_t>(ray.bin);
+        const Bin& bin = bin_data[b];
+        const float dx = fdx[b];
+        const float dy = fdy[b];
+        const float te = ray.tan_el;
+        const float t_end = ray.t_end;
+        const std::uint8_t* texel = nullptr;
+        float gain = 1.0f;
+        float hit_t = t_end;
+        float nu = 0, nv = 0;  // detail coordinates (m)
+        bool anomaly = false;
+        for (int j = 0; j < bin.count; ++j) {
+          const Hit& h = bin.hits[static_cast<std::size_t>(j)];
+          if (h.t_in >= t_end) break;
+          const Surface& p = surf[h.prim];
+          const float z = cam + h.t_in * te;
+          if (z >= p.z0 && z <= p.z1) {
+            texel = sampleTexture(*p.tex, h.u_m, p.z1 - z, h.t_in * ray.foot);
+            gain = h.shade * p.gain;
+            hit_t = h.t_in;
+            nu = h.u_m + p.noise_du;
+            nv = z + p.noise_dv;
+          } else if (te < 0.0f && z > p.z1 && p.z1 < cam) {  // the top, seen from above
+            const float t = (p.z1 - cam) / te;
+            if (t > h.t_out) continue;
+            const float x = ox + t * dx, y = oy + t * dy;
+            texel = sampleTexture(*p.tex, x, y, t * foot_flat[i]);
+            gain = p.gain;
+            hit_t = t;
+            nu = x + p.noise_du;
+            nv = y + p.noise_dv;
+          } else if (te > 0.0f && z < p.z0 && p.z0 > cam) {  // the underside, seen from below
+            const float t = (p.z0 - cam) / te;
+            if (t > h.t_out) continue;
+            const float x = ox + t * dx, y = oy + t * dy;
+            texel = sampleTexture(*p.tex, x, y, t * foot_flat[i]);
+            gain = 0.6f * p.gain;
+            hit_t = t;
+            nu = x + p.noise_du;
+            nv = y + p.noise_dv;
+          } else {
+            continue;
+          }
+          anomaly = p.anomaly;
+          break;
         }
-        anomaly = p.anomaly;
-        break;
-      }
-      if (texel == nullptr) {
-        if (!(t_end < kInf)) {
-          std::memset(out_data + 3 * ray.pixel, 0, 3);
-          if (mask_data != nullptr) mask_data[ray.pixel] = 0;
-          continue;
+        if (texel == nullptr) {
+          if (!(t_end < kInf)) {
+            texels[i - chunk] = kBlack;
+            texel_gains[i - chunk] = 1.0f;
+            if constexpr (kMask) mask_data[ray.pixel] = 0;
+            continue;
+          }
+          const float x = ox + t_end * dx, y = oy + t_end * dy;
+          const MipTexture& flat = te < 0.0f ? floor_tex : ceil_tex;
+          texel = texelAt(flat.levels[static_cast<std::size_t>(ray.flat_lvl)], x, y);
+          gain = te < 0.0f ? 0.9f : 1.0f;
+          nu = x;
+          nv = y;
         }
-        const float x = ox + t_end * dx, y = oy + t_end * dy;
-        texel = sampleTexture(te < 0.0f ? floor_tex : ceil_tex, x, y, t_end * ray.foot_flat);
-        gain = te < 0.0f ? 0.9f : 1.0f;
-        nu = x;
-        nv = y;
+        const int du = static_cast<int>((nu + 1000.0f) * kNoiseTexelsPerM) & (kNoiseSide - 1);
+        const int dv = static_cast<int>((nv + 1000.0f) * kNoiseTexelsPerM) & (kNoiseSide - 1);
+        gain *= light * detail_data[dv * kNoiseSide + du];
+        if (lamp_off) {
+          const float x = ox + hit_t * dx, y = oy + hit_t * dy;
+          const float ex = std::max({lamp_x0 - x, 0.0f, x - lamp_x1});
+          const float ey = std::max({lamp_y0 - y, 0.0f, y - lamp_y1});
+          const float f = std::min(std::hypot(ex, ey) / lamp_edge, 1.0f);
+          gain *= lamp_gain + (1.0f - lamp_gain) * f;
+        }
+        texels[i - chunk] = texel;
+        texel_gains[i - chunk] = gain;
+        if constexpr (kMask) mask_data[ray.pixel] = anomaly ? 255 : 0;
       }
-      const int du = static_cast<int>((nu + 1000.0f) * kNoiseTexelsPerM) & (kNoiseSide - 1);
-      const int dv = static_cast<int>((nv + 1000.0f) * kNoiseTexelsPerM) & (kNoiseSide - 1);
-      gain *= light * detail[static_cast<std::size_t>(dv * kNoiseSide + du)];
-      if (lamp_off) {
-        const float x = ox + hit_t * dx, y = oy + hit_t * dy;
-        const float ex = std::max({static_cast<float>(lamp.min.x_m) - x, 0.0f, x - static_cast<float>(lamp.max.x_m)});
-        const float ey = std::max({static_cast<float>(lamp.min.y_m) - y, 0.0f, y - static_cast<float>(lamp.max.y_m)});
-        const float f = std::min(std::hypot(ex, ey) / lamp_edge, 1.0f);
-        gain *= static_cast<float>(lamp.off_gain) + (1.0f - static_cast<float>(lamp.off_gain)) * f;
+      float green_sum = 0.0f;
+      for (std::size_t i = chunk; i < chunk_end; ++i) {
+        const Rays::Px& ray = ray_data[i];
+        const std::uint8_t* texel = texels[i - chunk];
+        float gain = texel_gains[i - chunk];
+        const float t0 = texel[0], t1 = texel[1], t2 = texel[2];
+        green_sum += t1 * gain;
+        if constexpr (kGains) gain *= ray.gain * extra_gain;
+        gain = std::min(gain, 256.0f);
+        std::uint8_t* o = out_data + 3 * ray.pixel;
+        o[0] = satCapped(t0, gain);
+        o[1] = satCapped(t1, gain);
+        o[2] = satCapped(t2, gain);
       }
-      green_sum += texel[1] * gain;
-      if (gains != nullptr) gain *= gains[i] * extra_gain;
-      std::uint8_t* o = out_data + 3 * ray.pixel;
-      o[0] = sat(texel[0] * gain + 0.5f);
-      o[1] = sat(texel[1] * gain + 0.5f);
-      o[2] = sat(texel[2] * gain + 0.5f);
-      if (mask_data != nullptr) mask_data[ray.pixel] = anomaly ? 255 : 0;
+      total_green += green_sum;
     }
-    total_green += green_sum;
-    return rays.rays.empty() ? 0.0 : total_green / static_cast<double>(rays.rays.size());
+    return count == 0 ? 0.0 : total_green / static_cast<double>(count);
   }
 };
 
@@ -656,25 +761,26 @@ void WorldRenderer::renderRaw(const Pose2D& pose, double t_s, cv::Mat& raw_bgr) 
   const CameraEffects& fx = m.scenario.effects;
   m.placeDynamics(t_s);
   m.castBins(m.raw_rays, pose);
-  raw_bgr.create(m.raw_size, CV_8UC3);
-  m.raw_background.copyTo(raw_bgr);
   const float agc = static_cast<float>(fx.auto_gain ? m.agc_gain : 1.0);
-  const double mean = m.shade(m.raw_rays, pose, raw_bgr, nullptr, m.vignette.data(), agc);
+  const double mean = m.shade(m.raw_rays, pose, m.raw_frame, nullptr, true, agc);
   if (fx.auto_gain && mean > 1.0) {
     // Steer towards the target in log space, as webcam AGC loops do (with a lag).
     const double wanted = std::clamp(fx.agc_target_mean / mean, 0.25, 4.0);
     m.agc_gain *= std::pow(wanted / m.agc_gain, fx.agc_rate);
   }
+  if (!raw_bgr.isContinuous()) raw_bgr.release();  // a caller's ROI: the noise pass runs flat
+  raw_bgr.create(m.raw_size, CV_8UC3);
   if (fx.blur_sigma_px > 0.0) {
     const int k = fx.blur_sigma_px < 0.8 ? 3 : 2 * static_cast<int>(std::ceil(2.5 * fx.blur_sigma_px)) + 1;
-    cv::GaussianBlur(raw_bgr, m.raw_scratch, {k, k}, fx.blur_sigma_px);
-    std::swap(raw_bgr, m.raw_scratch);
+    cv::GaussianBlur(m.raw_frame, raw_bgr, {k, k}, fx.blur_sigma_px);
+  } else {
+    m.raw_frame.copyTo(raw_bgr);
   }
   if (fx.noise_sigma > 0.0) {
     const std::size_t n = static_cast<std::size_t>(m.raw_size.area()) * 3;
     const std::uint64_t h = mix(m.scenario.seed ^ mix(std::bit_cast<std::uint64_t>(t_s)));
     const std::int8_t* bank = m.noise.data() + h % (m.noise.size() - n);
-    std::uint8_t* p = raw_bgr.data;
+    std::uint8_t* p = raw_bgr.data;  // continuous: created above
     for (std::size_t i = 0; i < n; ++i) p[i] = static_cast<std::uint8_t>(std::clamp(p[i] + bank[i], 0, 255));
   }
   if (fx.jpeg_quality > 0) {
@@ -692,7 +798,7 @@ void WorldRenderer::renderPanorama(const Pose2D& pose, double t_s, const dsp::Pa
   m.castBins(m.pano_rays, pose);
   pano_bgr.create(spec.height, spec.width, CV_8UC3);
   if (truth_mask != nullptr) truth_mask->create(spec.height, spec.width, CV_8UC1);
-  m.shade(m.pano_rays, pose, pano_bgr, truth_mask, nullptr, 1.0f);
+  m.shade(m.pano_rays, pose, pano_bgr, truth_mask, false, 1.0f);
 }
 
 void WorldRenderer::renderEquirect(const Pose2D& pose, double t_s, cv::Size size, cv::Mat& equirect_bgr) {
@@ -702,7 +808,7 @@ void WorldRenderer::renderEquirect(const Pose2D& pose, double t_s, cv::Size size
   m.placeDynamics(t_s);
   m.castBins(m.equi_rays, pose);
   equirect_bgr.create(size, CV_8UC3);
-  m.shade(m.equi_rays, pose, equirect_bgr, nullptr, nullptr, 1.0f);
+  m.shade(m.equi_rays, pose, equirect_bgr, nullptr, false, 1.0f);
 }
 
 }  // namespace vigil::drivers::sim
