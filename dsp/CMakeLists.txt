@@ -4,7 +4,8 @@ file(GLOB VIGIL_DSP_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.
 add_library(vigil_dsp STATIC ${VIGIL_DSP_SOURCES})
 add_library(vigil::dsp ALIAS vigil_dsp)
 target_include_directories(vigil_dsp PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
-target_link_libraries(vigil_dsp PUBLIC opencv_core opencv_imgproc Eigen3::Eigen)
+# opencv_video: calcOpticalFlowPyrLK for the sparse anomaly detector (paper §4.1).
+target_link_libraries(vigil_dsp PUBLIC opencv_core opencv_imgproc opencv_video Eigen3::Eigen)
 vigil_target_warnings(vigil_dsp)
 # Lets the compiler vectorise sqrt in the patch normalisation (no errno side effect).
 target_compile_options(vigil_dsp PRIVATE -fno-math-errno)
