@@ -1,0 +1,53 @@
+#include "vigil/dsp/anomaly_factory.hpp"
+
+#include <array>
+#include <string>
+
+namespace vigil::dsp {
+
+namespace {
+
+using Maker = std::unique_ptr<AnomalyDetector> (*)(const AnomalyDetectorParams&);
+
+struct Method {
+  std::string_view name;
+  Maker make;
+};
+
+// The registry: one line per method.
+constexpr std::array kMethods{
+    Method{"diff", [](const AnomalyDetectorParams& p) -> std::unique_ptr<AnomalyDetector> {
+             return std::make_unique<DiffDetector>(p.diff);
+           }},
+    Method{"sparse", [](const AnomalyDetectorParams& p) -> std::unique_ptr<AnomalyDetector> {
+             return std::make_unique<SparseLkDetector>(p.sparse);
+           }},
+};
+
+constexpr auto kNames = [] {
+  std::array<std::string_view, kMethods.size()> names{};
+  for (std::size_t i = 0; i < kMethods.size(); ++i) names[i] = kMethods[i].name;
+  return names;
+}();
+
+}  // namespace
+
+std::span<const std::string_view> anomalyMethods() { return kNames; }
+
+Expected<std::unique_ptr<AnomalyDetector>> makeAnomalyDetector(std::string_view method,
+                                                               const AnomalyDetectorParams& params) {
+  for (const Method& m : kMethods) {
+    if (m.name != method) continue;
+    std::unique_ptr<AnomalyDetector> detector = m.make(params);
+    if (params.max_disparity_px > 0) detector->setMaxDisparity(params.max_disparity_px);
+    return detector;
+  }
+  std::string known;
+  for (const std::string_view name : kNames) {
+    if (!known.empty()) known += ", ";
+    known += name;
+  }
+  return makeError("unknown anomaly method '" + std::string(method) + "' (known: " + known + ")");
+}
+
+}  // namespace vigil::dsp
