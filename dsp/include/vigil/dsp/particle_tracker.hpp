@@ -1,0 +1,121 @@
+#pragma once
+// Anomaly tracking with a particle filter (paper §5; docs/algorithms.md §7).
+// N particles, state (x, y) in panorama pixels, x wrapping in azimuth. Each
+// frame: weight = anomaly pixels in the window around the particle (integral
+// image); estimate = mean of the particles in the window centred on the
+// heaviest one; resample a fraction by roulette wheel (prob. ~ weight), put the
+// rest uniformly at random; diffuse every particle with Gaussian noise.
+// TrackGate turns the estimates into "track present" / "track lost".
+#include <array>
+#include <cstdint>
+#include <span>
+#include <vector>
+
+#include <opencv2/core.hpp>
+
+namespace vigil::dsp {
+
+struct ParticleTrackerParams {
+  int particles = 1000;             // paper §5
+  int window = 25;                  // weight and estimate window side, odd (paper §5)
+  double roulette_fraction = 0.96;  // resampled by weight; the rest uniform (paper §5)
+  // Diffusion, standard deviation per frame (the paper's "noise factor";
+  // decided). The state has no velocity, so the cloud lags a moving anomaly
+  // until diffusion outruns it: a 20 x 20 blob at 3 px per frame (a person at
+  // 3 m walking 1 m/s, 720 px, 15 Hz) is followed with a mean error of
+  // 9.4 / 6.7 / 3.6 / 1.9 px at sigma_x 2 / 3 / 5 / 8 (weight share in the
+  // window >= 0.24 / 0.53 / 0.76 / 0.80). 6 x 3 is the compromise.
+  float sigma_x_px = 6.0f;
+  float sigma_y_px = 3.0f;
+  std::uint64_t seed = 1;           // same seed and masks: same particles and estimates
+};
+
+struct TrackEstimate {
+  float x_px = 0.0f;           // column in [0, width): azimuth 360 deg * x / width
+  float y_px = 0.0f;           // row in [0, height)
+  float weight_share = 0.0f;   // weight of the particles in the window / all weight, 0..1 (0 on an empty mask)
+  int anomaly_pixels = 0;      // mask pixels in the window centred on (x, y)
+  int particles_in_window = 0;
+};
+
+// Resampling: the roulette wheel is spun once with evenly spaced pointers
+// (systematic / stochastic universal sampling, Baker 1987): each particle is
+// drawn in proportion to its weight as with independent spins, in O(N) on the
+// cumulative weights and with less sampling noise. Diffusion draws from a
+// 4096-entry inverse-normal-CDF table (unit variance, |z| <= 3.5) indexed by a
+// xoshiro256++ generator: no std::normal_distribution, bit-identical results
+// across standard libraries.
+class ParticleTracker {
+ public:
+  // Allocates everything; step() allocates nothing. Throws cv::Exception on
+  // invalid parameters (particles < 1, even window, fraction outside [0, 1]).
+  ParticleTracker(cv::Size size, ParticleTrackerParams params = {});
+
+  cv::Size size() const { return size_; }
+  const ParticleTrackerParams& params() const { return params_; }
+
+  // mask: CV_8UC1 of size(), 0 or 255 (AnomalyDetector's output; other
+  // non-zero values weigh proportionally). Returns the estimate of this frame;
+  // the particles are then resampled and diffused for the next one. Throws
+  // cv::Exception on a mask of the wrong size or type.
+  const TrackEstimate& step(const cv::Mat& mask);
+  const TrackEstimate& estimate() const { return estimate_; }
+
+  // Back to the uniform start, with the generator reseeded.
+  void reset(std::uint64_t seed);
+
+  // The particles (after the last resampling and diffusion).
+  std::span<const float> xs() const { return x_; }
+  std::span<const float> ys() const { return y_; }
+
+ private:
+  std::uint64_t next();
+  float uniform01();
+  std::uint32_t windowSum(int cx, int cy) const;
+  float wrapX(float x) const;
+  float reflectY(float y) const;
+
+  cv::Size size_;
+  ParticleTrackerParams params_;
+  int half_;
+  int roulette_count_;
+  std::array<std::uint64_t, 4> rng_{};
+  std::vector<float> x_, y_, next_x_, next_y_;
+  std::vector<std::uint32_t> weight_;      // window sums of mask values (255 per pixel)
+  std::vector<std::uint64_t> cumulative_;  // prefix sums of weight_
+  std::vector<float> gauss_;               // inverse normal CDF table
+  cv::Mat integral_;                       // CV_32S, (H + 1) x (W + 1)
+  TrackEstimate estimate_;
+};
+
+struct TrackGateParams {
+  // "Clear majority" (docs/algorithms.md §7, decided): more than this share of
+  // the particle weight in the estimate's window. 0.6 rather than 0.5: two
+  // blobs of equal size split the weight and must not pass.
+  float min_weight_share = 0.6f;
+  int min_anomaly_pixels = 30;  // in the 25 x 25 window (~5 % of it): not a speck
+  int confirm_frames = 3;       // consecutive passing frames before a track is reported
+  int lose_frames = 5;          // consecutive failing frames before it is lost
+};
+
+enum class TrackEvent : std::uint8_t { kNone, kAcquired, kLost };
+
+// Hysteresis on the estimates: present after confirm_frames passing frames in
+// a row, lost after lose_frames failing frames in a row.
+class TrackGate {
+ public:
+  explicit TrackGate(TrackGateParams params = {}) : params_(params) {}
+  bool passes(const TrackEstimate& e) const {
+    return e.weight_share > params_.min_weight_share && e.anomaly_pixels >= params_.min_anomaly_pixels;
+  }
+  TrackEvent update(const TrackEstimate& e);
+  bool present() const { return present_; }
+  void reset() { *this = TrackGate(params_); }
+
+ private:
+  TrackGateParams params_;
+  int run_ = 0;  // consecutive frames against the current state
+  bool present_ = false;
+};
+
+}  // namespace vigil::dsp
