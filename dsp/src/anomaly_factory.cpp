@@ -16,10 +16,12 @@ struct Method {
 
 // The registry: one line per method.
 constexpr std::array kMethods{
-    Method{"diff", [](const AnomalyDetectorParams& p) -> std::unique_ptr<AnomalyDetector> {
+    Method{"diff",
+           [](const AnomalyDetectorParams& p) -> std::unique_ptr<AnomalyDetector> {
              return std::make_unique<DiffDetector>(p.diff);
            }},
-    Method{"sparse", [](const AnomalyDetectorParams& p) -> std::unique_ptr<AnomalyDetector> {
+    Method{"sparse",
+           [](const AnomalyDetectorParams& p) -> std::unique_ptr<AnomalyDetector> {
              return std::make_unique<SparseLkDetector>(p.sparse);
            }},
 };
@@ -32,7 +34,9 @@ constexpr auto kNames = [] {
 
 }  // namespace
 
-std::span<const std::string_view> anomalyMethods() { return kNames; }
+std::span<const std::string_view> anomalyMethods() {
+  return kNames;
+}
 
 Expected<std::unique_ptr<AnomalyDetector>> makeAnomalyDetector(std::string_view method,
                                                                const AnomalyDetectorParams& params) {

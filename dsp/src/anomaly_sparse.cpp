@@ -28,9 +28,10 @@ SparseLkDetector::SparseLkDetector(SparseLkParams params) : params_(params) {
   CV_Assert(params_.window >= 3 && params_.window % 2 == 1);
   CV_Assert(params_.pyramid_levels >= 1 && params_.max_iterations >= 1);
   CV_Assert(params_.mask_radius > 0.0f);
-  lk_ = cv::SparsePyrLKOpticalFlow::create(
-      cv::Size(params_.window, params_.window), params_.pyramid_levels - 1,
-      cv::TermCriteria(cv::TermCriteria::COUNT | cv::TermCriteria::EPS, params_.max_iterations, params_.epsilon));
+  lk_ =
+      cv::SparsePyrLKOpticalFlow::create(cv::Size(params_.window, params_.window), params_.pyramid_levels - 1,
+                                         cv::TermCriteria(cv::TermCriteria::COUNT | cv::TermCriteria::EPS,
+                                                          params_.max_iterations, params_.epsilon));
 }
 
 void SparseLkDetector::setMaxDisparity(int pixels) {
@@ -45,7 +46,8 @@ void SparseLkDetector::ensureSize(cv::Size size) {
   const int h = size.height;
   // Wrapped margin: enough for a point near azimuth 0 to find its match
   // across the seam, at least one LK window either side.
-  pad_ = std::min(w, std::max(2 * params_.window, static_cast<int>(params_.max_disparity_px) + params_.window));
+  pad_ =
+      std::min(w, std::max(2 * params_.window, static_cast<int>(params_.max_disparity_px) + params_.window));
   grid_cols_ = std::max(1, static_cast<int>(std::lround(params_.grid_cols * w / 720.0)));
   grid_rows_ = std::max(1, static_cast<int>(std::lround(params_.grid_rows * h / 128.0)));
   const double sx = static_cast<double>(w) / grid_cols_;
@@ -60,7 +62,8 @@ void SparseLkDetector::ensureSize(cv::Size size) {
     }
   }
   lk_ref_.resize(n);
-  for (std::size_t k = 0; k < n; ++k) lk_ref_[k] = grid_points_[k] + cv::Point2f(static_cast<float>(pad_), 0.0f);
+  for (std::size_t k = 0; k < n; ++k)
+    lk_ref_[k] = grid_points_[k] + cv::Point2f(static_cast<float>(pad_), 0.0f);
   lk_live_.resize(n);
   tracked_points_.resize(n);
   status_.resize(n);
@@ -74,7 +77,8 @@ void SparseLkDetector::ensureSize(cv::Size size) {
   disc_half_width_.resize(static_cast<std::size_t>(2 * ry + 1));
   for (int dy = -ry; dy <= ry; ++dy) {
     const double t = dy / (ry + 0.5);
-    disc_half_width_[static_cast<std::size_t>(dy + ry)] = static_cast<int>(rx * std::sqrt(std::max(0.0, 1.0 - t * t)));
+    disc_half_width_[static_cast<std::size_t>(dy + ry)] =
+        static_cast<int>(rx * std::sqrt(std::max(0.0, 1.0 - t * t)));
   }
 
   grey_live_.create(size, CV_8UC1);

@@ -20,12 +20,14 @@ std::uint64_t splitmix64(std::uint64_t& s) {
   return z ^ (z >> 31);
 }
 
-std::uint64_t rotl(std::uint64_t x, int k) { return (x << k) | (x >> (64 - k)); }
+std::uint64_t rotl(std::uint64_t x, int k) {
+  return (x << k) | (x >> (64 - k));
+}
 
 // Inverse of the standard normal CDF: Acklam's rational approximation, then
 // one Halley step on erfc (full double precision).
 double inverseNormalCdf(double p) {
-  static constexpr double a[] = {-3.969683028665376e+01, 2.209460984245205e+02, -2.759285104469687e+02,
+  static constexpr double a[] = {-3.969683028665376e+01, 2.209460984245205e+02,  -2.759285104469687e+02,
                                  1.383577518672690e+02,  -3.066479806614716e+01, 2.506628277459239e+00};
   static constexpr double b[] = {-5.447609879822406e+01, 1.615858368580409e+02, -1.556989798598866e+02,
                                  6.680131188771972e+01, -1.328068155288572e+01};
@@ -98,7 +100,9 @@ std::uint64_t ParticleTracker::next() {
   return result;
 }
 
-float ParticleTracker::uniform01() { return static_cast<float>(next() >> 40) * 0x1.0p-24f; }
+float ParticleTracker::uniform01() {
+  return static_cast<float>(next() >> 40) * 0x1.0p-24f;
+}
 
 float ParticleTracker::wrapX(float x) const {
   const auto w = static_cast<float>(size_.width);

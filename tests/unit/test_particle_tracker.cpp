@@ -24,7 +24,8 @@ void drawBlob(cv::Mat& mask, float cx, float cy, int side) {
   const int x0 = static_cast<int>(std::lround(cx)) - side / 2;
   const int y0 = static_cast<int>(std::lround(cy)) - side / 2;
   for (int y = std::max(y0, 0); y < std::min(y0 + side, mask.rows); ++y) {
-    for (int x = x0; x < x0 + side; ++x) mask.at<std::uint8_t>(y, ((x % mask.cols) + mask.cols) % mask.cols) = 255;
+    for (int x = x0; x < x0 + side; ++x)
+      mask.at<std::uint8_t>(y, ((x % mask.cols) + mask.cols) % mask.cols) = 255;
   }
 }
 
@@ -37,12 +38,13 @@ double wrappedDistance(double x0, double y0, double x1, double y1, int w) {
 
 struct TrackRun {
   int acquired_at = -1;
-  double max_error = 0.0;   // from frame `settle` on
+  double max_error = 0.0;  // from frame `settle` on
   double mean_error = 0.0;
 };
 
 // Blob moving (vx, vy) px per frame; error measured from frame `settle` on.
-TrackRun track(float x0, float y0, float vx, float vy, int frames, int side, std::uint64_t seed, int settle = 6) {
+TrackRun track(float x0, float y0, float vx, float vy, int frames, int side, std::uint64_t seed,
+               int settle = 6) {
   ParticleTracker tracker(cv::Size(kW, kH), {.seed = seed});
   TrackGate gate;
   cv::Mat mask(kH, kW, CV_8UC1);
@@ -58,7 +60,8 @@ TrackRun track(float x0, float y0, float vx, float vy, int frames, int side, std
       const double d = wrappedDistance(e.x_px, e.y_px, cx, cy, kW);
       run.max_error = std::max(run.max_error, d);
       run.mean_error += d / (frames - settle);
-      EXPECT_TRUE(gate.present()) << "frame " << f << " share " << e.weight_share << " pixels " << e.anomaly_pixels;
+      EXPECT_TRUE(gate.present()) << "frame " << f << " share " << e.weight_share << " pixels "
+                                  << e.anomaly_pixels;
     }
   }
   return run;
@@ -177,7 +180,8 @@ TEST(ParticleTracker, DeterministicForASeed) {
 TEST(ParticleTracker, DiffusionIsGaussianWithTheGivenSigma) {
   // All particles resampled (fraction 1) on an empty mask: each one is kept in
   // place by the even roulette, so the step is pure diffusion.
-  ParticleTracker tracker(cv::Size(kW, kH), {.particles = 20000, .roulette_fraction = 1.0, .sigma_x_px = 5.0f});
+  ParticleTracker tracker(cv::Size(kW, kH),
+                          {.particles = 20000, .roulette_fraction = 1.0, .sigma_x_px = 5.0f});
   const std::vector<float> before(tracker.xs().begin(), tracker.xs().end());
   tracker.step(cv::Mat::zeros(kH, kW, CV_8UC1));
   double s = 0.0;
@@ -217,7 +221,8 @@ TEST(ParticleTracker, WrongMaskThrows) {
 
 TEST(TrackGate, ConfirmsAfterKFramesAndLosesAfterL) {
   TrackGate gate({.min_weight_share = 0.6f, .min_anomaly_pixels = 30, .confirm_frames = 3, .lose_frames = 2});
-  const TrackEstimate good{.x_px = 1, .y_px = 1, .weight_share = 0.8f, .anomaly_pixels = 100, .particles_in_window = 10};
+  const TrackEstimate good{
+      .x_px = 1, .y_px = 1, .weight_share = 0.8f, .anomaly_pixels = 100, .particles_in_window = 10};
   TrackEstimate weak = good;
   weak.weight_share = 0.5f;
   TrackEstimate small = good;

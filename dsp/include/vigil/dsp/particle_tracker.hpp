@@ -27,14 +27,14 @@ struct ParticleTrackerParams {
   // window >= 0.24 / 0.53 / 0.76 / 0.80). 6 x 3 is the compromise.
   float sigma_x_px = 6.0f;
   float sigma_y_px = 3.0f;
-  std::uint64_t seed = 1;           // same seed and masks: same particles and estimates
+  std::uint64_t seed = 1;  // same seed and masks: same particles and estimates
 };
 
 struct TrackEstimate {
-  float x_px = 0.0f;           // column in [0, width): azimuth 360 deg * x / width
-  float y_px = 0.0f;           // row in [0, height)
-  float weight_share = 0.0f;   // weight of the particles in the window / all weight, 0..1 (0 on an empty mask)
-  int anomaly_pixels = 0;      // mask pixels in the window centred on (x, y)
+  float x_px = 0.0f;          // column in [0, width): azimuth 360 deg * x / width
+  float y_px = 0.0f;          // row in [0, height)
+  float weight_share = 0.0f;  // weight of the particles in the window / all weight, 0..1 (0 on an empty mask)
+  int anomaly_pixels = 0;     // mask pixels in the window centred on (x, y)
   int particles_in_window = 0;
 };
 
