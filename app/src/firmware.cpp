@@ -177,8 +177,7 @@ void Firmware::safety(std::int64_t now_ns) {
     } else {
       std::snprintf(why.text.data(), why.text.size(), "e-stop pressed");
     }
-    writer_.reset();  // a teach run cut short is not a route: the temporary file goes
-    teach_count_ = 0;
+    if (s == MissionState::kTeach) abandon_teach_ = true;  // the io task removes the half route
     apply(mission_.handle(MissionInput::kFault, now_ns, route_valid_, why));
   } else if (s == MissionState::kSafeStop) {
     stopBase(now_ns);
@@ -261,6 +260,14 @@ void Firmware::finishTeach(std::int64_t now_ns) {
 }
 
 void Firmware::io(std::int64_t now_ns) {
+  if (abandon_teach_) {
+    // A teach run cut short by a fault is not a route: the temporary file
+    // goes, the previous route (if any) stays.
+    abandon_teach_ = false;
+    writer_.reset();
+    teach_count_ = 0;
+    finish_teach_requested_ = false;
+  }
   if (mission_.state() == MissionState::kTeach) {
     drainTeachSlots(now_ns);
     if (finish_teach_requested_) finishTeach(now_ns);

@@ -3,6 +3,7 @@
 // scripted pad: camera silence, base-link silence and the teach deadman.
 #include <gtest/gtest.h>
 
+#include <filesystem>
 #include <memory>
 #include <optional>
 #include <string>
@@ -116,6 +117,7 @@ struct Rig {
   }
 
   const TimeNs control_period = 66'666'667;  // 15 Hz
+  std::filesystem::path route_file;
   vigil::rtos::ManualClock clock{0};
   sim::SimSkidSteerBase base;
   SilenceableBase link;
@@ -139,6 +141,9 @@ TEST(FirmwareSafety, SilentCameraStopsTheRobotWithin200Ms) {
   // safety task runs every 20 ms.
   EXPECT_LE(*stop - silent_at, 200 * kNsPerMs + 20 * kNsPerMs);
   EXPECT_NE(rig.firmware->transitions().back().detail.view().find("camera silent"), std::string::npos);
+  // The teach run cut short is no route: nothing half-written is left.
+  EXPECT_FALSE(std::filesystem::exists(rig.route_file));
+  EXPECT_FALSE(std::filesystem::exists(vigil::app::RouteWriter::tempPathFor(rig.route_file)));
   EXPECT_EQ(rig.link.lastCommand().linear_mps, 0.0);
   EXPECT_EQ(rig.link.lastCommand().angular_radps, 0.0);
   // Buttons do nothing while the camera is still silent ...

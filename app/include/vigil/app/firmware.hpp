@@ -135,6 +135,7 @@ class Firmware {
   std::size_t teach_dropped_ = 0;
   std::optional<RouteWriter> writer_;
   bool finish_teach_requested_ = false;
+  bool abandon_teach_ = false;  // set by the safety task, acted on by io (file work)
 
   // Patrol: the route and its reference spectra (loaded at PATROL entry).
   std::optional<dsp::RouteGeometry> route_;
