@@ -46,6 +46,7 @@ bench: release
 	build/release/tests/bench/bench_navigation $(BENCH_ARGS) --benchmark_out=build/bench/navigation.json
 	build/release/tests/bench/bench_fft $(BENCH_ARGS) --benchmark_out=build/bench/fft.json
 	build/release/tests/bench/bench_anomaly_sparse $(BENCH_ARGS) --benchmark_out=build/bench/anomaly_sparse.json
+	build/release/tests/bench/bench_sim_render $(BENCH_ARGS) --benchmark_out=build/bench/sim_render.json
 
 # The closed-loop acceptance table: 3 worlds x 10 seeds x 4 cases (~1 h on
 # this machine). Markdown in build/sim-eval/sim-eval.md.
