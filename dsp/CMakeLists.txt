@@ -8,11 +8,6 @@ target_link_libraries(vigil_dsp PUBLIC opencv_core opencv_imgproc Eigen3::Eigen)
 vigil_target_warnings(vigil_dsp)
 # Lets the compiler vectorise sqrt in the patch normalisation (no errno side effect).
 target_compile_options(vigil_dsp PRIVATE -fno-math-errno)
-# The DP stereo passes 32-byte vectors between internal inline helpers; GCC's
-# note that their ABI differs without AVX concerns no interface of ours.
-if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
-  set_source_files_properties(src/dp_stereo.cpp PROPERTIES COMPILE_OPTIONS -Wno-psabi)
-endif()
 
 # The row FFT behind dsp/fft.hpp. kissfft (BSD-3-Clause) is the default so that
 # the default build links only permissively licensed code; FFTW (GPL-2+) is opt-in.

@@ -1,6 +1,7 @@
 #include "vigil/dsp/dp_stereo.hpp"
 
 #include <algorithm>
+#include <bit>
 #include <climits>
 #include <cmath>
 #include <cstring>
@@ -10,13 +11,20 @@ namespace vigil::dsp {
 
 namespace {
 
-// Sixteen scanlines run through the DP side by side, one per vector lane
-// (GCC/Clang vector extensions: SSE2 or NEON, wider where the target has
-// it). All rows share the grid's geometry, so every anti-diagonal is a run of
-// full vectors with no per-row bounds, and no row waits on another.
+// Sixteen scanlines run through the DP side by side, one per byte lane of a
+// 16-byte vector (GCC/Clang vector extensions: SSE2 or NEON). All rows share
+// the grid's geometry, so every anti-diagonal is a run of full vectors with
+// no per-row bounds. Path costs are int16 in two 8-lane halves: the even
+// rows and the odd rows, which is how a byte vector widens without shuffles
+// (mask and shift), and how the two halves' uint8 codes pack back (byte l =
+// row l). 32-byte generic vectors are not used: GCC scalarises their
+// comparisons without AVX.
 constexpr int kLanes = 16;
-using U8v = std::uint8_t __attribute__((vector_size(kLanes)));
-using I16v = std::int16_t __attribute__((vector_size(2 * kLanes)));
+constexpr int kHalf = kLanes / 2;
+using U8v = std::uint8_t __attribute__((vector_size(16)));
+using I16v = std::int16_t __attribute__((vector_size(16)));
+using U16v = std::uint16_t __attribute__((vector_size(16)));
+static_assert(std::endian::native == std::endian::little, "byte lane l = row l needs little-endian lanes");
 
 // Path costs live in int16. Unreached cells start here; one step never adds
 // more than a truncated cost or an occlusion, and the per-row renormalisation
@@ -46,6 +54,11 @@ inline void store(void* p, const V& v) {
 inline U8v vmin(U8v a, U8v b) { return a < b ? a : b; }
 inline U8v vmax(U8v a, U8v b) { return a > b ? a : b; }
 inline I16v vmin(I16v a, I16v b) { return a < b ? a : b; }
+// Rows 0, 2, .. 14 and rows 1, 3, .. 15 of a byte vector, as int16.
+inline I16v evenRows(U8v v) { return std::bit_cast<I16v>(std::bit_cast<U16v>(v) & static_cast<std::uint16_t>(0xFF)); }
+inline I16v oddRows(U8v v) { return std::bit_cast<I16v>(std::bit_cast<U16v>(v) >> 8); }
+// Where row `lane` sits in a cell of two int16 halves.
+constexpr int halfIndex(int lane) { return (lane & 1) * kHalf + (lane >> 1); }
 // max(a - b, 0) on bytes, without widening.
 inline U8v subSat(U8v a, U8v b) { return vmax(a, b) - b; }
 // Rounded mean of two bytes, without widening.
@@ -192,7 +205,8 @@ void DpStereo::computeGroup(const cv::Mat& left, const cv::Mat& right, int row0,
   prepareGroup<C>(left, row0, true, prep_left_.data(), false);
   prepareGroup<C>(right, row0, false, prep_right_.data(), true);
 
-  // Three anti-diagonals of path costs, each [pad][0..pmax)[pad][pad].
+  // Three anti-diagonals of path costs, each [pad][0..pmax)[pad][pad]; a
+  // cell is kLanes int16: the even-row half, then the odd-row half.
   const int diag_len = pmax_ + 3;
   std::fill(diag_.begin(), diag_.end(), kInf);
   auto diagAt = [&](int t) { return diag_.data() + sz(((t % 3) + 3) % 3 * diag_len + 1) * kLanes; };
@@ -224,63 +238,67 @@ void DpStereo::computeGroup(const cv::Mat& left, const cv::Mat& right, int row0,
     const int pm0 = std::clamp((params_.min_disparity - lo - a + 1) >> 1, 0, cells);
     const int pm1 = std::clamp(((params_.max_disparity - lo - a) >> 1) + 1, pm0, cells);
 
-    // Occlusion moves only (cells outside [min, max] disparity).
-    auto occlusionOnly = [&](int p0, int p1) {
-      for (int p = p0; p < p1; ++p) {
-        const I16v lc = load<I16v>(d1 + (p - 1 + a) * kLanes) + occ;
-        const I16v rc = load<I16v>(d1 + (p + a) * kLanes) + occ;
-        const I16v take_left = lc <= rc;
-        store(cur + p * kLanes, vmin(vmin(lc, rc), inf));
-        store(back + p * kLanes, __builtin_convertvector(two + take_left, U8v));
-      }
+    // One half of a cell: the three-move minimum (S&S 2002 §4.3), ties to
+    // the match, then to the left occlusion. Returns the backtrack code.
+    auto relax = [&](int p, int half, I16v match_cost) {
+      const int o = p * kLanes + half * kHalf;
+      const I16v mc = load<I16v>(d2 + o) + match_cost;
+      const I16v lc = load<I16v>(d1 + o + (a - 1) * kLanes) + occ;
+      const I16v rc = load<I16v>(d1 + o + a * kLanes) + occ;
+      const I16v take_left = lc <= rc;
+      const I16v oc = vmin(lc, rc);
+      const I16v take_match = mc <= oc;
+      store(cur + o, vmin(mc, oc));
+      return ~take_match & (two + take_left);
     };
-    occlusionOnly(0, pm0);
-    // The hot loop: BT cost of left pixel i-1 against right pixel j-1, then
-    // the three-move minimum (S&S 2002 §4.3). Ties prefer the match. The
-    // cost is BT's one-sided dissimilarity: the right sample's distance to
-    // the left row's half-pixel range (on Tsukuba + Venus it beat the
-    // symmetric min of both sides; docs/anomaly.md).
+    auto storeCodes = [&](int p, I16v even, I16v odd) {
+      store(back + p * kLanes, std::bit_cast<U8v>(even | static_cast<I16v>(odd << 8)));
+    };
+    // Occlusion moves only (cells outside [min, max] disparity).
+    for (int p = 0; p < pm0; ++p) storeCodes(p, relax(p, 0, inf), relax(p, 1, inf));
+    // The hot loop: BT cost of left pixel i-1 against right pixel j-1,
+    // BT's one-sided dissimilarity (the right sample's distance to the left
+    // row's half-pixel range; on Tsukuba + Venus it beat the symmetric min
+    // of both sides, docs/anomaly.md), summed over channels and truncated.
     const std::uint8_t* lp = prep_left_.data() + sz(guard + i0 - 1) * kLeftStride;
     const std::uint8_t* rp = prep_right_.data() + sz(guard + w - j0) * kRightStride;
     for (int p = pm0; p < pm1; ++p) {
       const std::uint8_t* ls = lp + p * kLeftStride;
       const std::uint8_t* rs = rp + p * kRightStride;
-      I16v cost{};
+      I16v cost_even{};
+      I16v cost_odd{};
       for (int c = 0; c < C; ++c) {
         const U8v lmin = load<U8v>(ls + (C + c) * kLanes);
         const U8v lmax = load<U8v>(ls + (2 * C + c) * kLanes);
         const U8v r = load<U8v>(rs + c * kLanes);
         // At most one of the two differences is non-zero: OR is their max.
-        cost += __builtin_convertvector(subSat(r, lmax) | subSat(lmin, r), I16v);
+        const U8v d = subSat(r, lmax) | subSat(lmin, r);
+        cost_even += evenRows(d);
+        cost_odd += oddRows(d);
       }
-      if constexpr (C == 1) cost *= 3;
-      cost = vmin(cost, trunc);
-      const I16v mc = load<I16v>(d2 + p * kLanes) + cost;
-      const I16v lc = load<I16v>(d1 + (p - 1 + a) * kLanes) + occ;
-      const I16v rc = load<I16v>(d1 + (p + a) * kLanes) + occ;
-      const I16v take_left = lc <= rc;
-      const I16v oc = vmin(lc, rc);
-      const I16v take_match = mc <= oc;
-      store(cur + p * kLanes, vmin(mc, oc));
-      store(back + p * kLanes, __builtin_convertvector(~take_match & (two + take_left), U8v));
+      if constexpr (C == 1) {
+        cost_even *= 3;
+        cost_odd *= 3;
+      }
+      const I16v code_even = relax(p, 0, vmin(cost_even, trunc));
+      storeCodes(p, code_even, relax(p, 1, vmin(cost_odd, trunc)));
     }
-    occlusionOnly(pm1, cells);
-    store(cur + cells * kLanes, inf);  // this buffer may have held a longer diagonal
+    for (int p = pm1; p < cells; ++p) storeCodes(p, relax(p, 0, inf), relax(p, 1, inf));
+    // This buffer may have held a longer diagonal.
+    store(cur + cells * kLanes, inf);
+    store(cur + cells * kLanes + kHalf, inf);
 
     // Free borders: left pixels before the first match of a row (x < d) and
     // right pixels before it have no partner; they cost nothing.
     U8v start{};
     start += kStart;
-    if (t <= hi) {
-      const int p = (t - lo) >> 1;  // cell (i = t, j = 0)
+    auto freeStart = [&](int p) {
       store(cur + p * kLanes, I16v{});
+      store(cur + p * kLanes + kHalf, I16v{});
       store(back + p * kLanes, start);
-    }
-    if (t <= -lo && t > 0) {
-      const int p = (-t - lo) >> 1;  // cell (i = 0, j = t)
-      store(cur + p * kLanes, I16v{});
-      store(back + p * kLanes, start);
-    }
+    };
+    if (t <= hi) freeStart((t - lo) >> 1);            // cell (i = t, j = 0)
+    if (t <= -lo && t > 0) freeStart((-t - lo) >> 1);  // cell (i = 0, j = t)
     // End cells: (W, j) with j = t - W, and (i, W) with i = t - W; the rest of
     // the other row is the free border at the far end.
     for (int k : {2 * w - t, t - 2 * w}) {
@@ -288,7 +306,7 @@ void DpStereo::computeGroup(const cv::Mat& left, const cv::Mat& right, int row0,
       const int u = k - lo;
       const std::int16_t* v = cur + (u >> 1) * kLanes;
       for (int lane = 0; lane < kLanes; ++lane) {
-        const std::int32_t total = v[lane] + offset[lane];
+        const std::int32_t total = v[halfIndex(lane)] + offset[lane];
         if (total < best[lane]) {
           best[lane] = total;
           best_t[lane] = t;
@@ -302,12 +320,20 @@ void DpStereo::computeGroup(const cv::Mat& left, const cv::Mat& right, int row0,
     if (t % kRenormPeriod == kRenormPeriod - 1) {
       std::int16_t* prev = diagAt(t - 1);
       const int prev_cells = (nk - (a ^ 1) + 1) >> 1;
-      I16v m = inf;
-      for (int p = 0; p < cells; ++p) m = vmin(m, load<I16v>(cur + p * kLanes));
-      for (int p = 0; p < prev_cells; ++p) m = vmin(m, load<I16v>(prev + p * kLanes));
-      for (int p = 0; p < cells; ++p) store(cur + p * kLanes, load<I16v>(cur + p * kLanes) - m);
-      for (int p = 0; p < prev_cells; ++p) store(prev + p * kLanes, load<I16v>(prev + p * kLanes) - m);
-      for (int lane = 0; lane < kLanes; ++lane) offset[lane] += m[lane];
+      for (int half = 0; half < 2; ++half) {
+        I16v m = inf;
+        for (int p = 0; p < cells; ++p) m = vmin(m, load<I16v>(cur + p * kLanes + half * kHalf));
+        for (int p = 0; p < prev_cells; ++p) m = vmin(m, load<I16v>(prev + p * kLanes + half * kHalf));
+        for (int p = 0; p < cells; ++p) {
+          std::int16_t* q = cur + p * kLanes + half * kHalf;
+          store(q, load<I16v>(q) - m);
+        }
+        for (int p = 0; p < prev_cells; ++p) {
+          std::int16_t* q = prev + p * kLanes + half * kHalf;
+          store(q, load<I16v>(q) - m);
+        }
+        for (int i = 0; i < kHalf; ++i) offset[2 * i + half] += m[i];
+      }
     }
   }
 
