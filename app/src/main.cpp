@@ -15,6 +15,7 @@ int main(int argc, char** argv) {
       vigil::app::addCalibrateMirrorCommand(app),
       vigil::app::addUnwarpCommand(app),
       vigil::app::addIccCommand(app),
+      vigil::app::addStereoCommand(app),
       vigil::app::addDemoCommand(app),
       vigil::app::addSimCommand(app),
       vigil::app::addSimEvalCommand(app),
