@@ -45,6 +45,7 @@ bench: release
 	@mkdir -p build/bench
 	build/release/tests/bench/bench_navigation $(BENCH_ARGS) --benchmark_out=build/bench/navigation.json
 	build/release/tests/bench/bench_fft $(BENCH_ARGS) --benchmark_out=build/bench/fft.json
+	build/release/tests/bench/bench_anomaly_dense $(BENCH_ARGS) --benchmark_out=build/bench/anomaly_dense.json
 
 # The closed-loop acceptance table: 3 worlds x 10 seeds x 4 cases (~1 h on
 # this machine). Markdown in build/sim-eval/sim-eval.md.

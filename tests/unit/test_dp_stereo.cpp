@@ -13,6 +13,7 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "allocation_counter.hpp"
 #include "test_data.hpp"
 #include "vigil/dsp/dp_stereo.hpp"
 
@@ -137,6 +138,14 @@ TEST(DpStereo, ReusesItsBuffersAtOneSize) {
   stereo.compute(left, right, disp, occ);
   EXPECT_EQ(disp.data, data);
   EXPECT_EQ(cv::countNonZero(disp != first), 0);
+  std::uint64_t allocations = 0;
+  {
+    vigil::test::AllocationScope scope;
+    stereo.compute(left, right, disp, occ);
+    vigil::dsp::fillOcclusionsFromBackground(disp, occ);
+    allocations = scope.count();
+  }
+  EXPECT_EQ(allocations, 0u);
 }
 
 // Bad pixels in percent: |d - gt| > 1 on the v2 non-occluded mask, after
