@@ -2,12 +2,13 @@
 
 #include <array>
 #include <string>
+#include <utility>
 
 namespace vigil::dsp {
 
 namespace {
 
-using Maker = std::unique_ptr<AnomalyDetector> (*)(const AnomalyDetectorParams&);
+using Maker = Expected<std::unique_ptr<AnomalyDetector>> (*)(const AnomalyDetectorParams&);
 
 struct Method {
   std::string_view name;
@@ -17,12 +18,18 @@ struct Method {
 // The registry: one line per method.
 constexpr std::array kMethods{
     Method{"diff",
-           [](const AnomalyDetectorParams& p) -> std::unique_ptr<AnomalyDetector> {
-             return std::make_unique<DiffDetector>(p.diff);
+           [](const AnomalyDetectorParams& p) -> Expected<std::unique_ptr<AnomalyDetector>> {
+             return std::unique_ptr<AnomalyDetector>(std::make_unique<DiffDetector>(p.diff));
            }},
     Method{"sparse",
-           [](const AnomalyDetectorParams& p) -> std::unique_ptr<AnomalyDetector> {
-             return std::make_unique<SparseLkDetector>(p.sparse);
+           [](const AnomalyDetectorParams& p) -> Expected<std::unique_ptr<AnomalyDetector>> {
+             return std::unique_ptr<AnomalyDetector>(std::make_unique<SparseLkDetector>(p.sparse));
+           }},
+    Method{"dense",
+           [](const AnomalyDetectorParams& p) -> Expected<std::unique_ptr<AnomalyDetector>> {
+             auto d = DenseStereoDetector::create(p.dense);
+             if (!d) return makeError("dense: " + d.error().message);
+             return std::unique_ptr<AnomalyDetector>(std::make_unique<DenseStereoDetector>(std::move(*d)));
            }},
 };
 
@@ -42,8 +49,9 @@ Expected<std::unique_ptr<AnomalyDetector>> makeAnomalyDetector(std::string_view 
                                                                const AnomalyDetectorParams& params) {
   for (const Method& m : kMethods) {
     if (m.name != method) continue;
-    std::unique_ptr<AnomalyDetector> detector = m.make(params);
-    if (params.max_disparity_px > 0) detector->setMaxDisparity(params.max_disparity_px);
+    auto detector = m.make(params);
+    if (!detector) return detector;
+    if (params.max_disparity_px > 0) (*detector)->setMaxDisparity(params.max_disparity_px);
     return detector;
   }
   std::string known;

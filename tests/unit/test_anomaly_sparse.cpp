@@ -297,6 +297,8 @@ TEST(AnomalyFactory, BuildsTheRegisteredMethods) {
   ASSERT_GE(anomalyMethods().size(), 2U);
   EXPECT_EQ(anomalyMethods()[0], "diff");
   EXPECT_EQ(anomalyMethods()[1], "sparse");
+  ASSERT_GE(anomalyMethods().size(), 3U);
+  EXPECT_EQ(anomalyMethods()[2], "dense");
 }
 
 TEST(AnomalyFactory, PassesParametersAndDisparity) {

@@ -5,6 +5,7 @@
 #include <span>
 #include <string_view>
 
+#include "vigil/dsp/anomaly_dense.hpp"
 #include "vigil/dsp/anomaly_detector.hpp"
 #include "vigil/dsp/anomaly_diff.hpp"
 #include "vigil/dsp/anomaly_sparse.hpp"
@@ -16,6 +17,7 @@ namespace vigil::dsp {
 struct AnomalyDetectorParams {
   DiffParams diff;
   SparseLkParams sparse;
+  DenseAnomalyParams dense;
   // Passed to setMaxDisparity when > 0 (0 keeps each method's default).
   int max_disparity_px = 0;
 };
