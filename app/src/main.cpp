@@ -16,6 +16,7 @@ int main(int argc, char** argv) {
       vigil::app::addUnwarpCommand(app),
       vigil::app::addIccCommand(app),
       vigil::app::addStereoCommand(app),
+      vigil::app::addDetectCommand(app),
       vigil::app::addDemoCommand(app),
       vigil::app::addSimCommand(app),
       vigil::app::addSimEvalCommand(app),

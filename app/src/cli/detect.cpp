@@ -1,0 +1,85 @@
+// vigil detect: anomaly detection on one (reference, live) pair (paper §4).
+//
+//   vigil detect --ref R --live L --method diff|sparse|dense [--max-disparity D]
+//                --out MASK.png [--overlay OUT.png]
+//
+// MASK: 0 / 255, the live image's size. D bounds the horizontal
+// correspondence search of the methods that have one (default: the
+// method's own, from its parameters).
+#include <iostream>
+#include <memory>
+#include <string>
+
+#include <opencv2/core.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include "vigil/app/cli.hpp"
+#include "vigil/app/image_io.hpp"
+#include "vigil/dsp/anomaly_factory.hpp"
+
+namespace vigil::app {
+
+namespace {
+
+constexpr const char* kName = "detect";
+
+struct DetectOptions {
+  std::string ref_path;
+  std::string live_path;
+  std::string method;
+  std::string out_path;
+  std::string overlay_path;
+  int max_disparity = 0;
+  CLI::Option* max_disparity_opt = nullptr;
+};
+
+int runDetect(const DetectOptions& opt) {
+  dsp::AnomalyDetectorParams params;
+  if (opt.max_disparity_opt->count() > 0) {
+    if (opt.max_disparity < 1 || opt.max_disparity > 128)
+      return badInput(kName, "--max-disparity must be in 1..128, got " + std::to_string(opt.max_disparity));
+    params.max_disparity_px = opt.max_disparity;
+  }
+  auto detector = dsp::makeAnomalyDetector(opt.method, params);
+  if (!detector) return badInput(kName, detector.error().message);
+  auto ref = readImage(opt.ref_path, cv::IMREAD_COLOR);
+  if (!ref) return badInput(kName, ref.error().message);
+  auto live = readImage(opt.live_path, cv::IMREAD_COLOR);
+  if (!live) return badInput(kName, live.error().message);
+  if (ref->size() != live->size())
+    return badInput(kName, "images differ in size: " + opt.ref_path + " is " + sizeText(*ref) + ", " +
+                               opt.live_path + " is " + sizeText(*live));
+  if (opt.out_path.empty()) return badInput(kName, "--out is required");
+  cv::Mat mask;
+  (*detector)->detect(*live, *ref, mask);
+  if (auto w = writeImage(opt.out_path, mask); !w) return badInput(kName, w.error().message);
+  if (!opt.overlay_path.empty()) {
+    // The live image with the anomalous pixels tinted red, the reference below.
+    cv::Mat overlay = live->clone();
+    overlay.setTo(cv::Scalar(0, 0, 255), mask);
+    cv::addWeighted(*live, 0.5, overlay, 0.5, 0.0, overlay);
+    cv::Mat sheet;
+    cv::vconcat(overlay, *ref, sheet);
+    if (auto w = writeImage(opt.overlay_path, sheet); !w) return badInput(kName, w.error().message);
+  }
+  std::cout << opt.method << ": " << cv::countNonZero(mask) << " of " << mask.total() << " pixels anomalous\n";
+  return kExitOk;
+}
+
+}  // namespace
+
+Command addDetectCommand(CLI::App& app) {
+  auto opt = std::make_shared<DetectOptions>();
+  auto* sub = app.add_subcommand(kName, "Anomaly mask of a live panorama against its reference");
+  sub->add_option("--ref", opt->ref_path, "Reference image")->required();
+  sub->add_option("--live", opt->live_path, "Live image, same size")->required();
+  sub->add_option("--method", opt->method, "diff | sparse | dense")->required();
+  opt->max_disparity_opt =
+      sub->add_option("--max-disparity", opt->max_disparity, "Horizontal search bound, pixels (default: the method's)");
+  sub->add_option("--out", opt->out_path, "Mask PNG (0 / 255)")->required();
+  sub->add_option("--overlay", opt->overlay_path, "Picture: live with the mask tinted, reference below");
+  return {sub, [opt] { return runDetect(*opt); }};
+}
+
+}  // namespace vigil::app

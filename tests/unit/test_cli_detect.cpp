@@ -1,0 +1,99 @@
+// `vigil detect` as a user runs it: a pasted object is found by every
+// method, identical images give an empty mask, bad input exits 2.
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+#include <string>
+
+#include <opencv2/core.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include "cli_runner.hpp"
+#include "test_data.hpp"
+
+namespace {
+
+namespace fs = std::filesystem;
+using vigil::test::expectBadInput;
+using vigil::test::runVigil;
+
+cv::Mat scene() {
+  cv::Mat img(128, 360, CV_8UC3);
+  cv::RNG rng(3);
+  rng.fill(img, cv::RNG::UNIFORM, 0, 256);
+  cv::GaussianBlur(img, img, cv::Size(0, 0), 1.5);
+  return img;
+}
+
+class CliDetect : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = vigil::test::scratchDir(std::string("cli_detect_") +
+                                   ::testing::UnitTest::GetInstance()->current_test_info()->name());
+    const cv::Mat ref = scene();
+    cv::Mat live = ref.clone();
+    // A new object: a dark red suitcase-like block with a lighter band.
+    cv::Mat box(40, 50, CV_8UC3, cv::Scalar(30, 35, 150));
+    box.rowRange(15, 22).setTo(cv::Scalar(90, 110, 220));
+    box.copyTo(live(box_));
+    ref_ = (dir_ / "ref.png").string();
+    live_ = (dir_ / "live.png").string();
+    cv::imwrite(ref_, ref);
+    cv::imwrite(live_, live);
+  }
+  fs::path dir_;
+  std::string ref_, live_;
+  const cv::Rect box_{150, 60, 50, 40};
+};
+
+TEST_F(CliDetect, EveryMethodFindsThePastedObjectAndNothingFarFromIt) {
+  for (const char* method : {"diff", "sparse", "dense"}) {
+    const std::string out = (dir_ / (std::string(method) + ".png")).string();
+    const auto r = runVigil("detect --ref '" + ref_ + "' --live '" + live_ + "' --method " + method + " --out '" + out +
+                                "' --overlay '" + (dir_ / "overlay.png").string() + "'",
+                            dir_);
+    ASSERT_EQ(r.rc, 0) << method << ": " << r.err;
+    const cv::Mat mask = cv::imread(out, cv::IMREAD_UNCHANGED);
+    ASSERT_EQ(mask.type(), CV_8UC1) << method;
+    ASSERT_EQ(mask.size(), cv::Size(360, 128)) << method;
+    const double recall = cv::countNonZero(mask(box_)) / static_cast<double>(box_.area());
+    cv::Mat outside = mask.clone();
+    outside(cv::Rect(box_.x - 20, box_.y - 20, box_.width + 40, box_.height + 40)).setTo(0);
+    EXPECT_GT(recall, 0.5) << method;
+    EXPECT_EQ(cv::countNonZero(outside), 0) << method;
+    EXPECT_TRUE(fs::exists(dir_ / "overlay.png"));
+  }
+}
+
+TEST_F(CliDetect, IdenticalImagesGiveAnEmptyMask) {
+  const std::string out = (dir_ / "mask.png").string();
+  for (const char* method : {"diff", "sparse", "dense"}) {
+    ASSERT_EQ(runVigil("detect --ref '" + ref_ + "' --live '" + ref_ + "' --method " + method + " --out '" + out + "'",
+                       dir_)
+                  .rc,
+              0);
+    EXPECT_EQ(cv::countNonZero(cv::imread(out, cv::IMREAD_GRAYSCALE)), 0) << method;
+  }
+}
+
+TEST_F(CliDetect, BadInputExitsTwoWithOneLine) {
+  const std::string out = (dir_ / "mask.png").string();
+  const std::string base = "detect --ref '" + ref_ + "' --live '" + live_ + "' --out '" + out + "'";
+  expectBadInput(runVigil(base + " --method magic", dir_), "magic");
+  expectBadInput(runVigil(base + " --method dense --max-disparity 0", dir_), "--max-disparity");
+  expectBadInput(runVigil("detect --ref '" + (dir_ / "none.png").string() + "' --live '" + live_ +
+                              "' --method diff --out '" + out + "'",
+                          dir_),
+                 "none.png");
+  cv::imwrite((dir_ / "small.png").string(), cv::Mat(64, 180, CV_8UC3, cv::Scalar::all(9)));
+  expectBadInput(runVigil("detect --ref '" + ref_ + "' --live '" + (dir_ / "small.png").string() +
+                              "' --method diff --out '" + out + "'",
+                          dir_),
+                 "differ in size");
+  expectBadInput(runVigil("detect --ref '" + ref_ + "' --live '" + live_ + "' --method diff", dir_), "--out");
+  expectBadInput(runVigil(base + " --method diff --bogus", dir_), "--bogus");
+}
+
+}  // namespace
