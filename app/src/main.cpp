@@ -17,6 +17,7 @@ int main(int argc, char** argv) {
       vigil::app::addIccCommand(app),
       vigil::app::addStereoCommand(app),
       vigil::app::addDetectCommand(app),
+      vigil::app::addEvalCommand(app),
       vigil::app::addDemoCommand(app),
       vigil::app::addSimCommand(app),
       vigil::app::addSimEvalCommand(app),

@@ -27,6 +27,7 @@ Command addUnwarpCommand(CLI::App& app);
 Command addIccCommand(CLI::App& app);
 Command addStereoCommand(CLI::App& app);
 Command addDetectCommand(CLI::App& app);
+Command addEvalCommand(CLI::App& app);
 Command addDemoCommand(CLI::App& app);
 Command addSimCommand(CLI::App& app);
 Command addSimEvalCommand(CLI::App& app);
