@@ -44,25 +44,6 @@ using rtos::TimeNs;
 
 constexpr double kDegToRad = std::numbers::pi / 180.0;
 
-// The simulated robot's camera: a 640x480 webcam looking up into the mirror
-// (the same model the navigation unwarps with).
-CameraConfig simCamera() {
-  CameraConfig camera;
-  camera.model = dsp::CatadioptricModel{.cx_px = 320.0,
-                                        .cy_px = 240.0,
-                                        .r_inner_px = 45.0,
-                                        .r_outer_px = 230.0,
-                                        .elevation_inner_deg = -50.0,
-                                        .elevation_outer_deg = 30.0,
-                                        .radius_poly = {},
-                                        .forward_angle_deg = 90.0,
-                                        .flip = true};
-  camera.image_width = 640;
-  camera.image_height = 480;
-  camera.panorama = {360, 64, 25.0, -45.0};
-  return camera;
-}
-
 // The true taught path (polyline of true positions) and queries on it.
 class TruePath {
  public:
@@ -144,6 +125,23 @@ struct Sample {
 
 }  // namespace
 
+CameraConfig simulatedCamera() {
+  CameraConfig camera;
+  camera.model = dsp::CatadioptricModel{.cx_px = 320.0,
+                                        .cy_px = 240.0,
+                                        .r_inner_px = 45.0,
+                                        .r_outer_px = 230.0,
+                                        .elevation_inner_deg = -50.0,
+                                        .elevation_outer_deg = 30.0,
+                                        .radius_poly = {},
+                                        .forward_angle_deg = 90.0,
+                                        .flip = true};
+  camera.image_width = 640;
+  camera.image_height = 480;
+  camera.panorama = {360, 64, 25.0, -45.0};
+  return camera;
+}
+
 fs::path resolveWorld(const std::string& name) {
   const fs::path as_path(name);
   if (as_path.has_extension() || name.find('/') != std::string::npos) return as_path;
@@ -171,7 +169,7 @@ Expected<SimSummary> runSimulation(const SimOptions& opt) {
   const double lateral_m = opt.lateral_offset_m.value_or(0.3 * unit(rng));
   const double heading_deg = opt.heading_offset_deg.value_or(10.0 * unit(rng));
 
-  const CameraConfig camera = simCamera();
+  const CameraConfig camera = simulatedCamera();
   const auto& mirror = std::get<dsp::CatadioptricModel>(camera.model);
   const auto& wp = world->route_waypoints;
   const double start_heading = std::atan2(wp[1].y_m - wp[0].y_m, wp[1].x_m - wp[0].x_m);

@@ -12,6 +12,7 @@
 
 #include "test_data.hpp"
 #include "vigil/app/firmware.hpp"
+#include "vigil/app/sim_run.hpp"
 #include "vigil/drivers/sim/scripted_gamepad.hpp"
 #include "vigil/drivers/sim/sim_camera.hpp"
 #include "vigil/drivers/sim/sim_skid_steer_base.hpp"
@@ -75,18 +76,7 @@ struct Rig {
     EXPECT_TRUE(pad.configure());
     EXPECT_TRUE(pad.activate());
     vigil::app::FirmwareParams params;
-    params.camera.model = vigil::dsp::CatadioptricModel{.cx_px = 320.0,
-                                                        .cy_px = 240.0,
-                                                        .r_inner_px = 45.0,
-                                                        .r_outer_px = 230.0,
-                                                        .elevation_inner_deg = -50.0,
-                                                        .elevation_outer_deg = 30.0,
-                                                        .radius_poly = {},
-                                                        .forward_angle_deg = 90.0,
-                                                        .flip = true};
-    params.camera.image_width = 640;
-    params.camera.image_height = 480;
-    params.camera.panorama = {360, 64, 25.0, -45.0};
+    params.camera = vigil::app::simulatedCamera();
     params.route_file =
         vigil::test::scratchDir(::testing::UnitTest::GetInstance()->current_test_info()->name()) /
         "route.vgr";

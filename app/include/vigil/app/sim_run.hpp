@@ -11,6 +11,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "vigil/app/camera_config.hpp"
 #include "vigil/dsp/expected.hpp"
 #include "vigil/dsp/route_model.hpp"
 
@@ -60,6 +61,10 @@ struct SimSummary {
 
 // Errors: bad world file (names file, line, key), unwritable output folder.
 Expected<SimSummary> runSimulation(const SimOptions& options);
+
+// The simulated robot's camera: a 640x480 webcam looking up into the mirror,
+// 360x64 navigation panorama.
+CameraConfig simulatedCamera();
 
 // `name` is a world file path, or the name of a shipped world looked up in
 // the configuration folder (VIGIL_CONFIG_DIR, else the build's config/).
