@@ -1,6 +1,7 @@
 #include "vigil/app/image_io.hpp"
 
 #include <system_error>
+#include <utility>
 
 #include <opencv2/imgcodecs.hpp>
 
@@ -31,6 +32,18 @@ Expected<void> writeImage(const std::filesystem::path& path, const cv::Mat& imag
     return makeError("cannot write image " + path.string() + ": " + e.what());
   }
   return {};
+}
+
+Expected<ImagePair> readImagePair(const std::filesystem::path& first, const std::filesystem::path& second,
+                                  int imread_flags) {
+  auto a = readImage(first, imread_flags);
+  if (!a) return makeError(a.error().message);
+  auto b = readImage(second, imread_flags);
+  if (!b) return makeError(b.error().message);
+  if (a->size() != b->size())
+    return makeError("images differ in size: " + first.string() + " is " + sizeText(*a) + ", " +
+                     second.string() + " is " + sizeText(*b));
+  return ImagePair{std::move(*a), std::move(*b)};
 }
 
 std::string sizeText(const cv::Mat& image) {

@@ -43,27 +43,25 @@ int runDetect(const DetectOptions& opt) {
   }
   auto detector = dsp::makeAnomalyDetector(opt.method, params);
   if (!detector) return badInput(kName, detector.error().message);
-  auto ref = readImage(opt.ref_path, cv::IMREAD_COLOR);
-  if (!ref) return badInput(kName, ref.error().message);
-  auto live = readImage(opt.live_path, cv::IMREAD_COLOR);
-  if (!live) return badInput(kName, live.error().message);
-  if (ref->size() != live->size())
-    return badInput(kName, "images differ in size: " + opt.ref_path + " is " + sizeText(*ref) + ", " +
-                               opt.live_path + " is " + sizeText(*live));
+  auto pair = readImagePair(opt.ref_path, opt.live_path, cv::IMREAD_COLOR);
+  if (!pair) return badInput(kName, pair.error().message);
+  const cv::Mat& ref = pair->first;
+  const cv::Mat& live = pair->second;
   if (opt.out_path.empty()) return badInput(kName, "--out is required");
   cv::Mat mask;
-  (*detector)->detect(*live, *ref, mask);
+  (*detector)->detect(live, ref, mask);
   if (auto w = writeImage(opt.out_path, mask); !w) return badInput(kName, w.error().message);
   if (!opt.overlay_path.empty()) {
     // The live image with the anomalous pixels tinted red, the reference below.
-    cv::Mat overlay = live->clone();
+    cv::Mat overlay = live.clone();
     overlay.setTo(cv::Scalar(0, 0, 255), mask);
-    cv::addWeighted(*live, 0.5, overlay, 0.5, 0.0, overlay);
+    cv::addWeighted(live, 0.5, overlay, 0.5, 0.0, overlay);
     cv::Mat sheet;
-    cv::vconcat(overlay, *ref, sheet);
+    cv::vconcat(overlay, ref, sheet);
     if (auto w = writeImage(opt.overlay_path, sheet); !w) return badInput(kName, w.error().message);
   }
-  std::cout << opt.method << ": " << cv::countNonZero(mask) << " of " << mask.total() << " pixels anomalous\n";
+  std::cout << opt.method << ": " << cv::countNonZero(mask) << " of " << mask.total()
+            << " pixels anomalous\n";
   return kExitOk;
 }
 
@@ -75,8 +73,8 @@ Command addDetectCommand(CLI::App& app) {
   sub->add_option("--ref", opt->ref_path, "Reference image")->required();
   sub->add_option("--live", opt->live_path, "Live image, same size")->required();
   sub->add_option("--method", opt->method, "diff | sparse | dense")->required();
-  opt->max_disparity_opt =
-      sub->add_option("--max-disparity", opt->max_disparity, "Horizontal search bound, pixels (default: the method's)");
+  opt->max_disparity_opt = sub->add_option("--max-disparity", opt->max_disparity,
+                                           "Horizontal search bound, pixels (default: the method's)");
   sub->add_option("--out", opt->out_path, "Mask PNG (0 / 255)")->required();
   sub->add_option("--overlay", opt->overlay_path, "Picture: live with the mask tinted, reference below");
   return {sub, [opt] { return runDetect(*opt); }};

@@ -45,27 +45,24 @@ int runIcc(const IccOptions& opt) {
     return badInput(kName, "--operator-strip must be in [0, 360) degrees");
   if (opt.max_peaks < 1 || opt.max_peaks > 64) return badInput(kName, "--max-peaks must be in 1..64");
 
-  auto ref = readImage(opt.ref_path, cv::IMREAD_COLOR);
-  if (!ref) return badInput(kName, ref.error().message);
-  auto live = readImage(opt.live_path, cv::IMREAD_COLOR);
-  if (!live) return badInput(kName, live.error().message);
-  if (ref->size() != live->size())
-    return badInput(kName, "images differ in size: " + opt.ref_path + " is " + sizeText(*ref) + ", " +
-                               opt.live_path + " is " + sizeText(*live));
+  auto pair = readImagePair(opt.ref_path, opt.live_path, cv::IMREAD_COLOR);
+  if (!pair) return badInput(kName, pair.error().message);
+  const cv::Mat& ref = pair->first;
+  const cv::Mat& live = pair->second;
 
-  cv::Mat ref_pano = *ref;
-  cv::Mat live_pano = *live;
+  cv::Mat ref_pano = ref;
+  cv::Mat live_pano = live;
   if (!opt.camera_path.empty()) {
     auto camera = loadCameraConfig(opt.camera_path);
     if (!camera) return badInput(kName, camera.error().message);
-    if (ref->cols != camera->image_width || ref->rows != camera->image_height)
-      return badInput(kName, "image size " + sizeText(*ref) + " does not match the camera file " +
+    if (ref.cols != camera->image_width || ref.rows != camera->image_height)
+      return badInput(kName, "image size " + sizeText(ref) + " does not match the camera file " +
                                  opt.camera_path + " (" + std::to_string(camera->image_width) + "x" +
                                  std::to_string(camera->image_height) + ")");
-    auto unwarper = dsp::Unwarper::create(camera->model, ref->size(), camera->panorama);
+    auto unwarper = dsp::Unwarper::create(camera->model, ref.size(), camera->panorama);
     if (!unwarper) return badInput(kName, opt.camera_path + ": " + unwarper.error().message);
-    unwarper->unwarp(*ref, ref_pano);
-    unwarper->unwarp(*live, live_pano);
+    unwarper->unwarp(ref, ref_pano);
+    unwarper->unwarp(live, live_pano);
   }
   cv::Mat ref_grey;
   cv::Mat live_grey;

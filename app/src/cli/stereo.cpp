@@ -41,9 +41,11 @@ constexpr const char* kName = "stereo";
 int runStereo(const StereoOptions& opt) {
   if (opt.min_disparity < -255 || opt.min_disparity > 255)
     return badInput(kName, "--min-disparity must be in -255..255, got " + std::to_string(opt.min_disparity));
-  if (opt.max_disparity < opt.min_disparity || opt.max_disparity > 255 || opt.max_disparity - opt.min_disparity > 255)
-    return badInput(kName, "--max-disparity must be in [--min-disparity, 255] and span at most 256 values, got " +
-                               std::to_string(opt.max_disparity));
+  if (opt.max_disparity < opt.min_disparity || opt.max_disparity > 255 ||
+      opt.max_disparity - opt.min_disparity > 255)
+    return badInput(kName,
+                    "--max-disparity must be in [--min-disparity, 255] and span at most 256 values, got " +
+                        std::to_string(opt.max_disparity));
   if (!(opt.scale > 0.0 && std::isfinite(opt.scale)))
     return badInput(kName, "--scale must be a positive number, got " + std::to_string(opt.scale));
   dsp::DpStereoParams params;
@@ -54,18 +56,15 @@ int runStereo(const StereoOptions& opt) {
   auto stereo = dsp::DpStereo::create(params);
   if (!stereo) return badInput(kName, stereo.error().message);
 
-  auto left = readImage(opt.left_path, cv::IMREAD_COLOR);
-  if (!left) return badInput(kName, left.error().message);
-  auto right = readImage(opt.right_path, cv::IMREAD_COLOR);
-  if (!right) return badInput(kName, right.error().message);
-  if (left->size() != right->size())
-    return badInput(kName, "images differ in size: " + opt.left_path + " is " + sizeText(*left) + ", " +
-                               opt.right_path + " is " + sizeText(*right));
-  if (left->cols < 2) return badInput(kName, "images must be at least 2 pixels wide");
+  auto pair = readImagePair(opt.left_path, opt.right_path, cv::IMREAD_COLOR);
+  if (!pair) return badInput(kName, pair.error().message);
+  const cv::Mat& left = pair->first;
+  const cv::Mat& right = pair->second;
+  if (left.cols < 2) return badInput(kName, "images must be at least 2 pixels wide");
 
   cv::Mat disparity;
   cv::Mat occluded;
-  stereo->compute(*left, *right, disparity, occluded);
+  stereo->compute(left, right, disparity, occluded);
   if (!opt.no_fill) dsp::fillOcclusionsFromBackground(disparity, occluded);
   cv::Mat out;
   disparity.convertTo(out, CV_8U, opt.scale);  // rounds and saturates to 0..255
@@ -79,11 +78,13 @@ int runStereo(const StereoOptions& opt) {
 
 Command addStereoCommand(CLI::App& app) {
   auto opt = std::make_shared<StereoOptions>();
-  auto* sub = app.add_subcommand(kName, "Dense disparity of a rectified pair by per-scanline dynamic programming");
+  auto* sub =
+      app.add_subcommand(kName, "Dense disparity of a rectified pair by per-scanline dynamic programming");
   sub->add_option("--left", opt->left_path, "Left (reference) image")->required();
   sub->add_option("--right", opt->right_path, "Right image, same size")->required();
   sub->add_option("--max-disparity", opt->max_disparity, "Largest disparity searched (pixels)")->required();
-  sub->add_option("--min-disparity", opt->min_disparity, "Smallest disparity searched (pixels)")->capture_default_str();
+  sub->add_option("--min-disparity", opt->min_disparity, "Smallest disparity searched (pixels)")
+      ->capture_default_str();
   sub->add_option("--out", opt->out_path, "Disparity image to write (8-bit, d x scale)")->required();
   sub->add_option("--scale", opt->scale, "Grey levels per pixel of disparity")->required();
   sub->add_option("--occlusion-cost", opt->occlusion_cost, "Cost of one unmatched pixel (RGB sum)")

@@ -16,6 +16,15 @@ Expected<cv::Mat> readImage(const std::filesystem::path& path, int imread_flags)
 // Writes an image; the format follows the extension. Errors name the file.
 Expected<void> writeImage(const std::filesystem::path& path, const cv::Mat& image);
 
+// Two images that must be the same size (reference and live, left and
+// right): errors name the file that is missing or the two sizes.
+struct ImagePair {
+  cv::Mat first;
+  cv::Mat second;
+};
+Expected<ImagePair> readImagePair(const std::filesystem::path& first, const std::filesystem::path& second,
+                                  int imread_flags);
+
 // "WxH" of an image, for messages.
 std::string sizeText(const cv::Mat& image);
 

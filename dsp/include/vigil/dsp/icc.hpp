@@ -113,7 +113,7 @@ class Correlator {
   IccMasks masks_;
   RealFft fft_;  // inverse, and forward rows for odd widths
   // Forward row FFTs of a whole image at once (rows as SIMD lanes; even
-  // widths): the dominant per-frame cost, ~3x faster than row by row
+  // widths): the dominant per-frame cost, several times faster than row by row
   // (tests/bench/bench_fft.cpp).
   std::optional<BatchRealFft> batch_fft_;
   int kept_columns_ = 0;
