@@ -24,6 +24,15 @@ class AnomalyDetector {
   // allocate per frame). Throws cv::Exception on mismatched inputs (callers
   // validate user input first).
   virtual void detect(const cv::Mat& live, const cv::Mat& reference, cv::Mat& mask) = 0;
+  // With both references that bracket the robot's position along the route
+  // (the matched one and the one on the other side, aligned the same way;
+  // same size and type as live). Methods that can use the second one (robust)
+  // flag only what differs from both; the others compare with `reference`.
+  virtual void detectBracketed(const cv::Mat& live, const cv::Mat& reference, const cv::Mat& other_reference,
+                               cv::Mat& mask) {
+    (void)other_reference;
+    detect(live, reference, mask);
+  }
   // Methods that search for horizontal correspondences (sparse, dense,
   // robust) bound it by this many pixels either way; others ignore it.
   virtual void setMaxDisparity(int pixels) { (void)pixels; }
