@@ -2,8 +2,14 @@
 
 #include <cmath>
 #include <cstdio>
+#include <fstream>
 #include <string>
 #include <utility>
+
+#include <nlohmann/json.hpp>
+
+#include "vigil/app/alarm_snapshot.hpp"
+#include "vigil/app/image_io.hpp"
 
 namespace vigil::app {
 
@@ -26,24 +32,67 @@ Expected<std::unique_ptr<Firmware>> Firmware::create(const FirmwareParams& param
   auto unwarper = dsp::Unwarper::create(
       params.camera.model, {params.camera.image_width, params.camera.image_height}, params.camera.panorama);
   if (!unwarper) return makeError("firmware: camera: " + unwarper.error().message);
-  return std::unique_ptr<Firmware>(new Firmware(params, devices, std::move(*unwarper)));
+  std::optional<dsp::Unwarper> anomaly_unwarper;
+  std::unique_ptr<dsp::AnomalyDetector> detector;
+  const AnomalyTaskParams& a = params.anomaly;
+  if (a.enabled) {
+    dsp::PanoramaSpec spec = params.camera.panorama;
+    spec.width = a.panorama_width;
+    spec.height = a.panorama_height;
+    auto u = dsp::Unwarper::create(params.camera.model,
+                                   {params.camera.image_width, params.camera.image_height}, spec);
+    if (!u) return makeError("firmware: anomaly panorama: " + u.error().message);
+    anomaly_unwarper.emplace(std::move(*u));
+    auto d = dsp::makeAnomalyDetector(a.method, a.detector);
+    if (!d) return makeError("firmware: anomaly: " + d.error().message);
+    detector = std::move(*d);
+    if (a.tracker.particles < 1 || a.tracker.window < 1 || a.tracker.window % 2 == 0 ||
+        a.tracker.roulette_fraction < 0.0 || a.tracker.roulette_fraction > 1.0)
+      return makeError("firmware: anomaly: tracker needs >= 1 particle, an odd window, a fraction in [0, 1]");
+  }
+  return std::unique_ptr<Firmware>(
+      new Firmware(params, devices, std::move(*unwarper), std::move(anomaly_unwarper), std::move(detector)));
 }
 
-Firmware::Firmware(const FirmwareParams& params, const FirmwareDevices& devices, dsp::Unwarper unwarper)
+Firmware::Firmware(const FirmwareParams& params, const FirmwareDevices& devices, dsp::Unwarper unwarper,
+                   std::optional<dsp::Unwarper> anomaly_unwarper,
+                   std::unique_ptr<dsp::AnomalyDetector> detector)
     : params_(params),
       devices_(devices),
       unwarper_(std::move(unwarper)),
       mission_(params.mission),
-      selector_(params.selector) {
+      selector_(params.selector),
+      anomaly_unwarper_(std::move(anomaly_unwarper)),
+      detector_(std::move(detector)),
+      gate_(params.anomaly.gate) {
   transitions_.reserve(1024);
   teach_frontend_.emplace(unwarper_.mapX(), unwarper_.mapY(), unwarper_.inputSize(),
                           params_.navigator.frame_channels);
   const dsp::PanoramaSpec& spec = unwarper_.spec();
+  anomaly_spec_ = anomaly_unwarper_ ? anomaly_unwarper_->spec() : spec;
+  if (anomaly_unwarper_)
+    anomaly_frontend_.emplace(anomaly_unwarper_->mapX(), anomaly_unwarper_->mapY(),
+                              anomaly_unwarper_->inputSize(), 3);
   for (TeachSlot& slot : teach_slots_) {
     slot.images[0].create(spec.height, spec.width, CV_8UC1);
-    slot.images[1].create(spec.height, spec.width, CV_8UC3);
+    slot.images[1].create(anomaly_spec_.height, anomaly_spec_.width, CV_8UC3);
   }
   frame_.image.create(params_.camera.image_height, params_.camera.image_width, CV_8UC3);
+  if (detector_) {
+    const cv::Size size(anomaly_spec_.width, anomaly_spec_.height);
+    anomaly_input_.raw.create(params_.camera.image_height, params_.camera.image_width, CV_8UC3);
+    tracker_.emplace(size, params_.anomaly.tracker);
+    alarm_logic_.emplace(params_.anomaly.alarm, anomaly_spec_, detector_->name());
+    for (AlarmSlot& slot : alarm_slots_) {
+      slot.live.create(size, CV_8UC3);
+      slot.reference.create(size, CV_8UC3);
+      slot.mask.create(size, CV_8UC1);
+      slot.particles_x.reserve(static_cast<std::size_t>(params_.anomaly.tracker.particles));
+      slot.particles_y.reserve(static_cast<std::size_t>(params_.anomaly.tracker.particles));
+    }
+  }
+  // Safe outputs from the start: lamps and siren off.
+  driveOutputs(0);
 }
 
 void Firmware::apply(const std::optional<MissionTransition>& t) {
@@ -120,7 +169,7 @@ void Firmware::controlTeach(std::int64_t now_ns, const drivers::BaseOdometry& od
   }
   TeachSlot& slot = teach_slots_[(teach_head_ + teach_count_) % kTeachSlots];
   teach_frontend_->applyLuma(frame_.image, slot.images[0]);
-  teach_frontend_->apply(frame_.image, slot.images[1]);
+  (anomaly_frontend_ ? *anomaly_frontend_ : *teach_frontend_).apply(frame_.image, slot.images[1]);
   slot.meta = {teach_index_++, taken.distance_m,  taken.x_m,
                taken.y_m,      taken.heading_rad, frame_.capture_time_ns};
   ++teach_count_;
@@ -140,9 +189,13 @@ void Firmware::controlPatrol(std::int64_t now_ns, const drivers::BaseOdometry& o
     MissionDetail at;
     std::snprintf(at.text.data(), at.text.size(), "at %.2f m", nav.distance_m);
     apply(mission_.handle(MissionInput::kEndOfRoute, now_ns, route_valid_, at));
-    if (mission_.state() == MissionState::kPatrol) navigator_->reset();  // looping: from the start again
+    if (mission_.state() == MissionState::kPatrol) {
+      navigator_->reset();  // looping: from the start again
+      startPass();
+    }
     return;
   }
+  offerAnomalyFrame(nav);
   if (mission_.state() == MissionState::kAlarm && params_.mission.hold_in_alarm) {
     stopBase(now_ns);
     return;
@@ -203,15 +256,17 @@ void Firmware::press(MissionInput button, std::int64_t now_ns) {
   apply(mission_.handle(button, now_ns, route_valid_, route_valid_ ? MissionDetail{} : route_problem_));
   if (before == MissionState::kIdle && mission_.state() == MissionState::kTeach) startTeach(now_ns);
   if (mission_.state() == MissionState::kPatrol && before != MissionState::kPatrol &&
-      before != MissionState::kAlarm)
+      before != MissionState::kAlarm) {
     navigator_->reset();
+    startPass();
+  }
 }
 
 void Firmware::startTeach(std::int64_t now_ns) {
   RouteHeaderInfo info;
   const dsp::PanoramaSpec& spec = unwarper_.spec();
   info.images.push_back({"nav_grey", spec.width, spec.height, CV_8UC1});
-  info.images.push_back({"anomaly_colour", spec.width, spec.height, CV_8UC3});
+  info.images.push_back({"anomaly_colour", anomaly_spec_.width, anomaly_spec_.height, CV_8UC3});
   auto writer = RouteWriter::create(params_.route_file, formatCameraConfig(params_.camera), info);
   if (!writer) {
     apply(mission_.handle(MissionInput::kRouteSaveFailed, now_ns, route_valid_,
@@ -272,6 +327,8 @@ void Firmware::io(std::int64_t now_ns) {
     drainTeachSlots(now_ns);
     if (finish_teach_requested_) finishTeach(now_ns);
   }
+  writeAlarms();
+  driveOutputs(now_ns);
 }
 
 Expected<void> Firmware::loadRoute() {
@@ -296,7 +353,166 @@ Expected<void> Firmware::loadRoute() {
     if (auto r = reader->loadImages(i, loaded); !r) return makeError(r.error().message);
     navigator_->computeReferenceSpectrum(loaded[0], spectra_.spectra()[i]);
   }
+  colour_refs_.clear();
+  if (detector_) {
+    if (images.size() < 2 || images[1].width_px != anomaly_spec_.width ||
+        images[1].height_px != anomaly_spec_.height || images[1].cv_type != CV_8UC3)
+      return makeError(reader->path().string() +
+                       ": taught with a different anomaly panorama than the configured " +
+                       std::to_string(anomaly_spec_.width) + "x" + std::to_string(anomaly_spec_.height));
+    colour_refs_.reserve(reader->count());
+    for (std::size_t i = 0; i < reader->count(); ++i) {
+      if (auto r = reader->loadImages(i, loaded); !r) return makeError(r.error().message);
+      colour_refs_.push_back(loaded[1].clone());
+    }
+  }
   return {};
+}
+
+// ---------------------------------------------------------------------------
+// anomaly
+
+void Firmware::startPass() {
+  anomaly_input_.full = false;
+  if (!detector_) return;
+  tracker_->reset(params_.anomaly.tracker.seed);
+  gate_.reset();
+  alarm_logic_->newPass();
+}
+
+void Firmware::offerAnomalyFrame(const dsp::NavigationState& nav) {
+  if (!detector_ || colour_refs_.empty()) return;
+  if (anomaly_input_.full) {
+    ++anomaly_status_.frames_dropped;  // the anomaly task is busy: drop, never queue
+    return;
+  }
+  frame_.image.copyTo(anomaly_input_.raw);  // same size: no allocation
+  anomaly_input_.nav = nav;
+  anomaly_input_.stamp_ns = frame_.capture_time_ns;
+  anomaly_input_.sequence = frame_.sequence;
+  anomaly_input_.full = true;
+}
+
+void Firmware::anomaly(std::int64_t now_ns) {
+  if (!anomaly_input_.full) return;
+  AnomalyInput& in = anomaly_input_;
+  const MissionState state = mission_.state();
+  const int n = static_cast<int>(colour_refs_.size());
+  const dsp::NavigationState& nav = in.nav;
+  // The reference nearer to the estimate is the one compared (§4); the other
+  // bracketing one is the second opinion for methods that use it.
+  const bool front_nearer = nav.bracket_fraction >= 0.5;
+  const int matched = front_nearer ? nav.bracket_front : nav.bracket_behind;
+  int other = front_nearer ? nav.bracket_behind : nav.bracket_front;
+  if (!detector_ || !route_ || (state != MissionState::kPatrol && state != MissionState::kAlarm) ||
+      matched < 0 || matched >= n) {
+    in.full = false;
+    return;
+  }
+  if (other < 0 || other >= n) other = matched;
+  anomaly_frontend_->apply(in.raw, anomaly_live_);
+  // theta_delta is relative to the route's heading at the estimate; each
+  // reference was taken at its own heading (algorithms.md §4), so each is
+  // rolled by its own relative orientation.
+  const double heading_here = route_->headingAt(nav.distance_m);
+  const int w = anomaly_spec_.width;
+  dsp::rollColumns(
+      colour_refs_[static_cast<std::size_t>(matched)],
+      dsp::liveShiftColumns(nav.theta_delta_rad + heading_here - route_->referenceHeading(matched), w),
+      anomaly_ref_);
+  other_is_matched_ = other == matched;
+  if (other != matched) {
+    dsp::rollColumns(
+        colour_refs_[static_cast<std::size_t>(other)],
+        dsp::liveShiftColumns(nav.theta_delta_rad + heading_here - route_->referenceHeading(other), w),
+        anomaly_ref_other_);
+    detector_->detectBracketed(anomaly_live_, anomaly_ref_, anomaly_ref_other_, anomaly_mask_);
+  } else {
+    detector_->detect(anomaly_live_, anomaly_ref_, anomaly_mask_);
+  }
+  // Paper §5: the particle filter on the mask, the gate for persistence.
+  const dsp::TrackEstimate& estimate = tracker_->step(anomaly_mask_);
+  gate_.update(estimate);
+  AnomalyStatus& st = anomaly_status_;
+  st.stamp_ns = in.stamp_ns;
+  st.frame_sequence = in.sequence;
+  ++st.frames_processed;
+  st.route_distance_m = nav.distance_m;
+  st.reference = matched;
+  st.anomaly_pixels = cv::countNonZero(anomaly_mask_);
+  st.estimate = estimate;
+  st.track_confirmed = gate_.present();
+  const auto alarm = alarm_logic_->update(
+      {in.stamp_ns, in.sequence, nav.distance_m, estimate, gate_.present(), gate_.passes(estimate)});
+  in.full = false;
+  if (!alarm) return;
+  st.alarms = alarm_logic_->alarmsRaised();
+  if (alarm_count_ == kAlarmSlots) {
+    ++alarms_dropped_;  // io is behind: the alarm still fires, its snapshot is lost
+  } else {
+    AlarmSlot& slot = alarm_slots_[(alarm_head_ + alarm_count_) % kAlarmSlots];
+    slot.event = *alarm;
+    anomaly_live_.copyTo(slot.live);
+    anomaly_ref_.copyTo(slot.reference);
+    anomaly_mask_.copyTo(slot.mask);
+    slot.particles_x.assign(tracker_->xs().begin(), tracker_->xs().end());
+    slot.particles_y.assign(tracker_->ys().begin(), tracker_->ys().end());
+    ++alarm_count_;
+  }
+  MissionDetail why;
+  std::snprintf(why.text.data(), why.text.size(),
+                "alarm %u (%.*s): azimuth %.0f deg, elevation %.0f deg, at %.2f m", alarm->id,
+                static_cast<int>(alarm->methodName().size()), alarm->methodName().data(), alarm->azimuth_deg,
+                alarm->elevation_deg, alarm->route_distance_m);
+  apply(mission_.handle(MissionInput::kAnomalyAlarm, now_ns, route_valid_, why));
+}
+
+// ---------------------------------------------------------------------------
+// io: alarm snapshots, the event log, lamps and siren
+
+void Firmware::writeAlarms() {
+  while (alarm_count_ > 0) {
+    AlarmSlot& slot = alarm_slots_[alarm_head_];
+    const AlarmEvent& e = slot.event;
+    if (!params_.anomaly.events_dir.empty() && events_file_ok_) {
+      char stem[32];
+      std::snprintf(stem, sizeof stem, "alarm_%04u.png", e.id);
+      const std::filesystem::path snapshot = params_.anomaly.events_dir / stem;
+      const cv::Mat sheet = composeAlarmSnapshot(slot.live, slot.reference, slot.mask, slot.particles_x,
+                                                 slot.particles_y, e, params_.anomaly.tracker.window);
+      const auto written = writeImage(snapshot, sheet);
+      nlohmann::json line{{"kind", "alarm"},
+                          {"id", e.id},
+                          {"t_s", static_cast<double>(e.stamp_ns) / 1e9},
+                          {"frame", e.frame_sequence},
+                          {"route_distance_m", e.route_distance_m},
+                          {"azimuth_deg", e.azimuth_deg},
+                          {"elevation_deg", e.elevation_deg},
+                          {"x_px", e.x_px},
+                          {"y_px", e.y_px},
+                          {"weight_share", e.weight_share},
+                          {"anomaly_pixels", e.anomaly_pixels},
+                          {"method", std::string(e.methodName())},
+                          {"snapshot", written ? std::string(stem) : std::string()}};
+      std::ofstream log(params_.anomaly.events_dir / "events.jsonl", std::ios::app);
+      log << line.dump() << '\n';
+      if (!log) events_file_ok_ = false;  // reported once through the status; alarms still fire
+    }
+    alarms_.push_back(e);
+    alarm_head_ = (alarm_head_ + 1) % kAlarmSlots;
+    --alarm_count_;
+  }
+}
+
+void Firmware::driveOutputs(std::int64_t now_ns) {
+  if (devices_.outputs == nullptr) return;
+  const MissionState s = mission_.state();
+  // ALARM: lamp and siren until the reset button. SAFE_STOP: the fault lamp
+  // blinks at 1 Hz. Everything else: off.
+  const bool blink_on = (now_ns / 500'000'000) % 2 == 0;
+  devices_.outputs->set(drivers::GpioOutput::kAlarmLamp, s == MissionState::kAlarm, now_ns);
+  devices_.outputs->set(drivers::GpioOutput::kSiren, s == MissionState::kAlarm, now_ns);
+  devices_.outputs->set(drivers::GpioOutput::kFaultLamp, s == MissionState::kSafeStop && blink_on, now_ns);
 }
 
 }  // namespace vigil::app

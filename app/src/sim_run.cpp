@@ -19,10 +19,12 @@
 #include "vigil/app/camera_config.hpp"
 #include "vigil/app/firmware.hpp"
 #include "vigil/app/route_store.hpp"
+#include "vigil/app/sim_anomaly_score.hpp"
 #include "vigil/app/sim_plots.hpp"
 #include "vigil/drivers/sim/renderer.hpp"
 #include "vigil/drivers/sim/scripted_gamepad.hpp"
 #include "vigil/drivers/sim/sim_camera.hpp"
+#include "vigil/drivers/sim/sim_gpio.hpp"
 #include "vigil/drivers/sim/sim_skid_steer_base.hpp"
 #include "vigil/drivers/sim/world.hpp"
 #include "vigil/dsp/remap.hpp"
@@ -204,18 +206,38 @@ Expected<SimSummary> runSimulation(const SimOptions& opt) {
   if (auto r = pad.configure(); !r) return makeError("gamepad: " + r.error().message);
   if (auto r = pad.activate(); !r) return makeError("gamepad: " + r.error().message);
 
+  // The true pose at every frame's capture, for scoring the anomaly task
+  // against truth rendered where the frame was taken.
+  std::vector<std::pair<TimeNs, Pose2D>> frame_poses;
+  frame_poses.reserve(16384);
   drivers::sim::SimCamera sim_camera(
       [&](TimeNs now, cv::Mat& image) {
+        frame_poses.emplace_back(now, robot->truePose());
         renderer.renderRaw(robot->truePose(), static_cast<double>(now) / static_cast<double>(kNsPerS), image);
       },
       clock, "sim camera (" + world->name + ")");
+  auto poseAt = [&](TimeNs stamp) {
+    auto it = std::lower_bound(frame_poses.begin(), frame_poses.end(), stamp,
+                               [](const auto& e, TimeNs t) { return e.first < t; });
+    if (it == frame_poses.end()) return robot->truePose();
+    return it->second;
+  };
+  drivers::sim::SimGpioOutputs outputs;
 
   FirmwareParams params;
   params.camera = camera;
   params.selector.policy = opt.reference_policy;
   params.teleop = teleop;
   params.route_file = route_dir / "route.vgr";
-  auto firmware = Firmware::create(params, {&sim_camera, &base_link, &pad});
+  params.anomaly.enabled = !opt.anomaly_method.empty();
+  if (params.anomaly.enabled) params.anomaly.method = opt.anomaly_method;
+  if (opt.write_files && params.anomaly.enabled) {
+    params.anomaly.events_dir = opt.out_dir / "events";
+    fs::remove_all(params.anomaly.events_dir, ec);
+    fs::create_directories(params.anomaly.events_dir, ec);
+    if (ec) return makeError("cannot create " + params.anomaly.events_dir.string() + ": " + ec.message());
+  }
+  auto firmware = Firmware::create(params, {&sim_camera, &base_link, &pad, &outputs});
   if (!firmware) return makeError(firmware.error().message);
   Firmware& fw = **firmware;
 
@@ -233,60 +255,71 @@ Expected<SimSummary> runSimulation(const SimOptions& opt) {
   enum class Phase { kTeach, kPatrol } phase = Phase::kTeach;
 
   TimeNs patrol_start_ns = 0;
-  // Dataset export and recording (patrol only): colour references from the
-  // route file, the live frame unwarped in colour, truth from the renderer.
-  std::vector<cv::Mat> colour_refs;
-  std::optional<dsp::RouteGeometry> export_route;
-  const dsp::BilinearRemap colour_remap(fw.unwarper().mapX(), fw.unwarper().mapY(), fw.unwarper().inputSize(),
-                                        3);
+  // Scoring, dataset export and recording (patrol only) use what the anomaly
+  // task worked on: its live colour panorama, the references it aligned, its
+  // mask; truth is rendered at the frame's capture pose and time.
+  const dsp::PanoramaSpec& anomaly_spec = fw.anomalyPanorama();
+  SimAnomalyScorer scorer(*world, opt.suitcase, opt.person, anomaly_spec);
+  std::vector<double> anomaly_ms;
+  std::uint64_t last_scored_frame = 0;
+  std::uint64_t scored_count = 0;
   double next_export_m = 0.0;
   double next_record_m = 0.0;
   int exported = 0;
   int exported_with_anomaly = 0;
   nlohmann::json dataset_meta;
-  cv::Mat live_pano, ref_aligned, truth_pano, truth_mask;
-  auto exportFrame = [&](TimeNs now, const Pose2D& truth) -> Expected<void> {
-    const ControlStatus& st = fw.status();
-    if (st.state != MissionState::kPatrol || colour_refs.empty()) return {};
-    const dsp::NavigationState& nav = st.navigation;
-    const int ref = nav.bracket_fraction < 0.5 ? nav.bracket_behind : nav.bracket_front;
-    if (ref < 0 || static_cast<std::size_t>(ref) >= colour_refs.size()) return {};
-    colour_remap.apply(fw.lastFrame(), live_pano);
-    // live ~ np.roll(ref, k) with k = shift = -theta_delta * W / 2 pi.
-    const int w = live_pano.cols;
-    const int k = static_cast<int>(std::lround(-nav.theta_delta_rad * w / (2.0 * std::numbers::pi)));
-    const cv::Mat& r = colour_refs[static_cast<std::size_t>(ref)];
-    ref_aligned.create(r.size(), r.type());
-    for (int c = 0; c < w; ++c) r.col(((c - k) % w + w) % w).copyTo(ref_aligned.col(c));
-    renderer.renderPanorama(truth, static_cast<double>(now) / 1e9, camera.panorama, truth_pano, &truth_mask);
-    const int truth_pixels = cv::countNonZero(truth_mask);
-    char stem[16];
-    std::snprintf(stem, sizeof stem, "%04d", exported);
+  cv::Mat truth_pano, truth_mask;
+  auto writeDatasetFrame = [&](TimeNs stamp, int truth_pixels) -> Expected<void> {
+    // Stems name the run, so that datasets of several runs merge by copying.
+    char stem[96];
+    std::snprintf(stem, sizeof stem, "%s-%llu-%04d", world->name.c_str(),
+                  static_cast<unsigned long long>(opt.seed), exported);
     const fs::path dir = opt.out_dir / "dataset";
-    if (opt.export_dataset) {
-      for (const auto& [sub, img] : {std::pair<const char*, const cv::Mat*>{"ref", &ref_aligned},
-                                     {"live", &live_pano},
-                                     {"truth", &truth_mask}})
-        if (!cv::imwrite((dir / sub / (std::string(stem) + ".png")).string(), *img))
-          return makeError("cannot write " + (dir / sub / (std::string(stem) + ".png")).string());
-      nlohmann::json& entry = dataset_meta["images"][stem];
-      entry["environment"] = world->name;
-      entry["seed"] = opt.seed;
-      entry["t_s"] = static_cast<double>(now - patrol_start_ns) / 1e9;
-      entry["route_distance_m"] = nav.distance_m;
-      entry["reference"] = ref;
-      entry["truth_pixels"] = truth_pixels;
-      ++exported;
-      if (truth_pixels > 0) ++exported_with_anomaly;
-    }
+    const AnomalyStatus& st = fw.anomalyStatus();
+    for (const auto& [sub, img] : {std::pair<const char*, const cv::Mat*>{"ref", &fw.anomalyReference()},
+                                   {"ref2", &fw.anomalyOtherReference()},
+                                   {"live", &fw.anomalyLive()},
+                                   {"truth", &truth_mask}})
+      if (!cv::imwrite((dir / sub / (std::string(stem) + ".png")).string(), *img))
+        return makeError("cannot write " + (dir / sub / (std::string(stem) + ".png")).string());
+    nlohmann::json& entry = dataset_meta["images"][stem];
+    entry["environment"] = world->name;
+    entry["seed"] = opt.seed;
+    entry["t_s"] = static_cast<double>(stamp - patrol_start_ns) / 1e9;
+    entry["route_distance_m"] = st.route_distance_m;
+    entry["reference"] = st.reference;
+    entry["truth_pixels"] = truth_pixels;
+    entry["light_gain"] = opt.light_gain;
+    entry["lamp_off"] = opt.lamp_off;
+    entry["auto_gain"] = opt.auto_gain;
+    ++exported;
+    if (truth_pixels > 0) ++exported_with_anomaly;
+    return {};
+  };
+  auto scoreAnomalyFrame = [&]() -> Expected<void> {
+    const AnomalyStatus& st = fw.anomalyStatus();
+    if (st.frames_processed == last_scored_frame || fw.anomalyLive().empty()) return {};
+    last_scored_frame = st.frames_processed;
+    const bool export_due = (opt.export_dataset || opt.record) && travelled >= next_export_m;
+    if (!export_due && scored_count++ % static_cast<std::uint64_t>(std::max(1, opt.score_every)) != 0)
+      return {};
+    const Pose2D pose = poseAt(st.stamp_ns);
+    const double t_s = static_cast<double>(st.stamp_ns) / 1e9;
+    renderer.renderPanorama(pose, t_s, anomaly_spec, truth_pano, &truth_mask);
+    scorer.addFrame(t_s, pose, fw.anomalyMask(), truth_mask, st);
+    if (!export_due) return {};
+    next_export_m += opt.export_every_m;
+    const int truth_pixels = cv::countNonZero(truth_mask);
+    if (opt.export_dataset)
+      if (auto r = writeDatasetFrame(st.stamp_ns, truth_pixels); !r) return r;
     if (opt.record && travelled >= next_record_m) {
       next_record_m += 5.0;
-      cv::Mat truth_bgr, sheet;
+      cv::Mat truth_bgr, mask_bgr, sheet;
       cv::cvtColor(truth_mask, truth_bgr, cv::COLOR_GRAY2BGR);
-      cv::vconcat(std::vector<cv::Mat>{live_pano, ref_aligned, truth_bgr}, sheet);
-      cv::resize(sheet, sheet, {}, 2.0, 2.0, cv::INTER_NEAREST);
+      cv::cvtColor(fw.anomalyMask(), mask_bgr, cv::COLOR_GRAY2BGR);
+      cv::vconcat(std::vector<cv::Mat>{fw.anomalyLive(), fw.anomalyReference(), mask_bgr, truth_bgr}, sheet);
       char name[64];
-      std::snprintf(name, sizeof name, "frame_%05.1fm.png", nav.distance_m);
+      std::snprintf(name, sizeof name, "frame_%05.1fm.png", st.route_distance_m);
       cv::imwrite((opt.out_dir / "frames" / name).string(), sheet);
     }
     return {};
@@ -304,6 +337,18 @@ Expected<SimSummary> runSimulation(const SimOptions& opt) {
         std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - t0).count());
   });
   scheduler.add({"safety", 80, 20 * kNsPerMs, 0}, [&](TimeNs now) { fw.safety(now); });
+  // The anomaly task takes the latest frame pair, half a control period
+  // after the control task offered it.
+  scheduler.add({"anomaly", 40, control_period, control_period / 2}, [&](TimeNs now) {
+    const std::uint64_t before = fw.anomalyStatus().frames_processed;
+    const auto t0 = std::chrono::steady_clock::now();
+    fw.anomaly(now);
+    if (fw.anomalyStatus().frames_processed != before)
+      anomaly_ms.push_back(
+          std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
+    if (phase == Phase::kPatrol && !export_error)
+      if (auto r = scoreAnomalyFrame(); !r) export_error = r.error().message;
+  });
   scheduler.add({"io", 50, 50 * kNsPerMs, 0}, [&](TimeNs now) { fw.io(now); });
   scheduler.add({"telemetry", 10, control_period, 0}, [&](TimeNs now) {
     const Pose2D truth = robot->truePose();
@@ -315,10 +360,6 @@ Expected<SimSummary> runSimulation(const SimOptions& opt) {
     last_truth = truth;
     samples.push_back({static_cast<double>(now) / 1e9, truth, fw.status(), travelled,
                        taught.closest(truth.x_m, truth.y_m)});
-    if ((opt.export_dataset || opt.record) && travelled >= next_export_m && !export_error) {
-      next_export_m += opt.export_every_m;
-      if (auto r = exportFrame(now, truth); !r) export_error = r.error().message;
-    }
   });
 
   // ---- Teach: the operator presses teach and drives the route with the pad.
@@ -367,16 +408,9 @@ Expected<SimSummary> runSimulation(const SimOptions& opt) {
   phase = Phase::kPatrol;
   patrol_start_ns = clock.now();
   if (opt.export_dataset || opt.record) {
-    for (const char* sub : {"dataset/ref", "dataset/live", "dataset/truth", "frames"}) {
+    for (const char* sub : {"dataset/ref", "dataset/ref2", "dataset/live", "dataset/truth", "frames"}) {
       fs::create_directories(opt.out_dir / sub, ec);
       if (ec) return makeError("cannot create " + (opt.out_dir / sub).string() + ": " + ec.message());
-    }
-    auto reader = RouteReader::open(params.route_file);
-    if (!reader) return makeError(reader.error().message);
-    std::vector<cv::Mat> images;
-    for (std::size_t i = 0; i < reader->count(); ++i) {
-      if (auto r = reader->loadImages(i, images); !r) return makeError(r.error().message);
-      colour_refs.push_back(images.at(1).clone());
     }
   }
   fw.press(MissionInput::kPatrolButton, clock.now());
@@ -487,6 +521,24 @@ Expected<SimSummary> runSimulation(const SimOptions& opt) {
   m["events"] = summary.events;
   if (opt.export_dataset)
     m["dataset"] = {{"images", exported}, {"images_with_anomaly", exported_with_anomaly}};
+  if (params.anomaly.enabled) {
+    for (const AlarmEvent& a : fw.alarms())
+      scorer.addAlarm(a, static_cast<double>(a.stamp_ns) / 1e9, poseAt(a.stamp_ns));
+    m["anomaly"] = scorer.anomalyJson(params.anomaly.method);
+    m["anomaly"]["alarms"] = fw.alarms().size();
+    m["anomaly"]["frames_processed"] = fw.anomalyStatus().frames_processed;
+    m["anomaly"]["frames_dropped"] = fw.anomalyStatus().frames_dropped;
+    m["anomaly"]["siren_activations"] = outputs.activations(drivers::GpioOutput::kSiren);
+    m["anomaly"]["alarm_lamp_activations"] = outputs.activations(drivers::GpioOutput::kAlarmLamp);
+    m["tracking"] = scorer.trackingJson();
+    m["timing"]["anomaly_ms_p50"] = percentile(anomaly_ms, 0.5);
+    m["timing"]["anomaly_ms_p99"] = percentile(anomaly_ms, 0.99);
+    summary.alarms = static_cast<int>(fw.alarms().size());
+    summary.false_alarms = scorer.falseAlarms();
+    summary.suitcase_alarms = scorer.alarmsFor("suitcase");
+    summary.person_alarms = scorer.alarmsFor("person");
+    summary.tracking_error_px = scorer.meanTrackingErrorPx();
+  }
 
   if (opt.write_files) {
     std::ofstream csv(opt.out_dir / "trajectory.csv");

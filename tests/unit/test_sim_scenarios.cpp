@@ -41,6 +41,7 @@ SimOptions world(const std::string& name, std::uint64_t seed) {
   // The worst start the issue allows: 0.3 m off the route and 10 deg turned.
   opt.lateral_offset_m = (seed % 2 == 0) ? 0.3 : -0.3;
   opt.heading_offset_deg = (seed % 2 == 0) ? -10.0 : 10.0;
+  opt.anomaly_method.clear();  // route following only; test_sim_anomaly covers the anomaly task
   return opt;
 }
 

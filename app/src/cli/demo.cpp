@@ -46,15 +46,21 @@ int runDemo(const DemoOptions& opt) {
     std::cout << "  on the route (lateral < 5 cm) after " << *r->convergence_m << " m; then lateral RMS "
               << 100.0 * r->lateral_rms_m << " cm, along-route RMS " << 100.0 * r->along_route_rms_m
               << " cm, orientation RMS " << r->heading_rms_deg << " deg\n";
-  std::cout
-      << "  anomaly detection and alarms: not built yet (next issue); the objects' true positions are drawn\n"
-      << "  ran " << r->realtime_factor << "x faster than real time\n"
-      << "  pictures: " << (std::filesystem::path(opt.out_dir) / "top_down.png").string() << ", "
-      << (std::filesystem::path(opt.out_dir) / "lateral_error.png").string() << "\n"
-      << "  figures:  " << (std::filesystem::path(opt.out_dir) / "metrics.json").string()
-      << ", trajectory.csv\n";
+  const auto& a = m["anomaly"];
+  std::cout << "  anomaly detection (" << a["method"].get<std::string>() << ") and tracking: " << r->alarms
+            << " alarm(s): " << r->suitcase_alarms << " on the suitcase, " << r->person_alarms
+            << " on the person, " << r->false_alarms << " false";
+  if (r->tracking_error_px) std::cout << "; mean tracking error " << *r->tracking_error_px << " px";
+  std::cout << "\n  alarm events and snapshots: "
+            << (std::filesystem::path(opt.out_dir) / "events/events.jsonl").string() << ", alarm_NNNN.png\n";
+  std::cout << "  ran " << r->realtime_factor << "x faster than real time\n"
+            << "  pictures: " << (std::filesystem::path(opt.out_dir) / "top_down.png").string() << ", "
+            << (std::filesystem::path(opt.out_dir) / "lateral_error.png").string() << "\n"
+            << "  figures:  " << (std::filesystem::path(opt.out_dir) / "metrics.json").string()
+            << ", trajectory.csv\n";
   for (const auto& e : r->events) std::cout << "  event: " << e << "\n";
-  return r->completed ? kExitOk : kExitFailure;
+  // The demo's promise: the route is repeated and each object raises its alarm.
+  return r->completed && r->suitcase_alarms >= 1 && r->person_alarms >= 1 ? kExitOk : kExitFailure;
 }
 
 }  // namespace

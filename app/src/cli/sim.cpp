@@ -3,12 +3,15 @@
 //   vigil sim --world W --seed N --out DIR [--anomalies none|suitcase|person|all]
 //             [--lighting none|dim|lamp-off] [--reference-spacing max|7cm]
 //             [--odometry-scale S] [--lateral-offset M] [--heading-offset DEG]
+//             [--anomaly-method dense|sparse|diff|robust|none]
+#include <algorithm>
 #include <iostream>
 #include <memory>
 #include <string>
 
 #include "vigil/app/cli.hpp"
 #include "vigil/app/sim_run.hpp"
+#include "vigil/dsp/anomaly_factory.hpp"
 
 namespace vigil::app {
 
@@ -33,6 +36,7 @@ struct SimCliOptions {
   bool fixed_exposure = false;
   bool export_dataset = false;
   bool record = false;
+  std::string anomaly_method = "dense";
 };
 
 int runSim(const SimCliOptions& cli) {
@@ -66,6 +70,14 @@ int runSim(const SimCliOptions& cli) {
   opt.auto_gain = !cli.fixed_exposure;
   opt.export_dataset = cli.export_dataset;
   opt.record = cli.record;
+  if (cli.anomaly_method == "none") {
+    opt.anomaly_method.clear();
+  } else {
+    const auto methods = dsp::anomalyMethods();
+    if (std::find(methods.begin(), methods.end(), cli.anomaly_method) == methods.end())
+      return badInput(kName, "--anomaly-method: unknown method '" + cli.anomaly_method + "'");
+    opt.anomaly_method = cli.anomaly_method;
+  }
   auto result = runSimulation(opt);
   if (!result) return badInput(kName, result.error().message);
   const auto& rf = result->metrics["route_following"];
@@ -82,6 +94,14 @@ int runSim(const SimCliOptions& cli) {
     std::cout << "  never converged (lateral max " << 100.0 * rf["lateral_max_m_all"].get<double>()
               << " cm)\n";
   std::cout << "  " << result->realtime_factor << "x real time; results in " << cli.out << "\n";
+  if (!opt.anomaly_method.empty()) {
+    std::cout << "  anomaly (" << opt.anomaly_method << "): " << result->alarms << " alarm(s)";
+    if (opt.suitcase) std::cout << ", " << result->suitcase_alarms << " on the suitcase";
+    if (opt.person) std::cout << ", " << result->person_alarms << " on the person";
+    std::cout << ", " << result->false_alarms << " false";
+    if (result->tracking_error_px) std::cout << "; tracking error " << *result->tracking_error_px << " px";
+    std::cout << "\n";
+  }
   for (const auto& e : result->events) std::cout << "  " << e << "\n";
   return result->completed ? kExitOk : kExitFailure;
 }
@@ -107,6 +127,9 @@ Command addSimCommand(CLI::App& app) {
   sub->add_flag("--export-dataset", opt->export_dataset,
                 "Write an anomaly dataset (ref/live/truth) into OUT/dataset");
   sub->add_flag("--record", opt->record, "Write annotated frames into OUT/frames");
+  sub->add_option("--anomaly-method", opt->anomaly_method,
+                  "Anomaly task: diff | sparse | dense | robust | none")
+      ->capture_default_str();
   sub->add_flag("--fixed-exposure", opt->fixed_exposure,
                 "No automatic gain: lighting changes reach the images");
   return {sub, [opt] { return runSim(*opt); }};

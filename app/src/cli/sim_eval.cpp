@@ -76,6 +76,7 @@ int runEval(const EvalOptions& opt) {
         sim.out_dir =
             std::filesystem::path(opt.out) / w / (std::to_string(&c - cases.data())) / std::to_string(seed);
         sim.reference_policy = c.policy;
+        sim.anomaly_method.clear();  // the route-following table
         sim.patrol_odometry_scale = c.odometry_scale;
         sim.light_gain = c.light_gain;
         sim.auto_gain = c.light_gain == 1.0;  // a lighting change with fixed exposure: the hard case

@@ -7,7 +7,11 @@
 //   control  camera rate  TEACH: joystick -> base, reference selection
 //                         PATROL: navigation step -> base
 //   safety   50 Hz        camera / base-link silence -> SAFE_STOP (zero velocity at once)
-//   io       event rate   buttons, route writing, route loading
+//   anomaly  latest frame  PATROL / ALARM: colour unwarp, detector against the
+//                         bracketing references, particle filter, track gate,
+//                         alarm logic -> ALARM; drops frames rather than queueing
+//   io       event rate   buttons, lamps and siren, route writing, route
+//                         loading, alarm snapshots and the event log
 //
 // Inter-task data are plain fixed-size structs. The control body allocates
 // nothing: frames, panoramas and the teach hand-over slots are allocated
@@ -17,18 +21,23 @@
 #include <filesystem>
 #include <memory>
 #include <optional>
+#include <string>
 #include <vector>
 
 #include <opencv2/core.hpp>
 
+#include "vigil/app/alarm.hpp"
 #include "vigil/app/camera_config.hpp"
 #include "vigil/app/mission.hpp"
 #include "vigil/app/route_store.hpp"
 #include "vigil/drivers/base.hpp"
 #include "vigil/drivers/camera.hpp"
+#include "vigil/drivers/gpio.hpp"
 #include "vigil/drivers/joystick.hpp"
+#include "vigil/dsp/anomaly_factory.hpp"
 #include "vigil/dsp/expected.hpp"
 #include "vigil/dsp/navigator.hpp"
+#include "vigil/dsp/particle_tracker.hpp"
 #include "vigil/dsp/remap.hpp"
 #include "vigil/dsp/route_model.hpp"
 #include "vigil/dsp/unwarp.hpp"
@@ -40,6 +49,23 @@ struct SafetyParams {
   std::int64_t base_timeout_ns = 300'000'000;    // no odometry for 300 ms -> safe stop
 };
 
+// The anomaly task (paper §4-5; docs/algorithms.md §6-7).
+struct AnomalyTaskParams {
+  bool enabled = true;
+  std::string method = "dense";  // dsp::anomalyMethods()
+  dsp::AnomalyDetectorParams detector;
+  // The anomaly panorama: finer than the navigation one (docs/algorithms.md
+  // "Coordinates": 720 x 128), same elevation range as the camera's panorama.
+  // The route stores its colour references at this size.
+  int panorama_width = 720;
+  int panorama_height = 128;
+  dsp::ParticleTrackerParams tracker;
+  dsp::TrackGateParams gate;
+  AlarmParams alarm;
+  // events.jsonl and the alarm snapshots go here; empty = none written.
+  std::filesystem::path events_dir;
+};
+
 struct FirmwareParams {
   CameraConfig camera;
   dsp::NavigatorParams navigator;
@@ -48,12 +74,14 @@ struct FirmwareParams {
   std::filesystem::path route_file;
   MissionOptions mission;
   SafetyParams safety;
+  AnomalyTaskParams anomaly;
 };
 
 struct FirmwareDevices {
-  drivers::Camera* camera = nullptr;      // required
-  drivers::BaseDriver* base = nullptr;    // required
-  drivers::Joystick* joystick = nullptr;  // required for teaching
+  drivers::Camera* camera = nullptr;        // required
+  drivers::BaseDriver* base = nullptr;      // required
+  drivers::Joystick* joystick = nullptr;    // required for teaching
+  drivers::GpioOutputs* outputs = nullptr;  // lamps and siren; optional
 };
 
 // What the control task published last (latest value, for telemetry).
@@ -68,6 +96,21 @@ struct ControlStatus {
 };
 static_assert(std::is_trivially_copyable_v<ControlStatus>);
 
+// What the anomaly task published last.
+struct AnomalyStatus {
+  std::int64_t stamp_ns = 0;  // capture time of the frame it processed last
+  std::uint64_t frame_sequence = 0;
+  std::uint64_t frames_processed = 0;
+  std::uint64_t frames_dropped = 0;  // offered by control while the task was busy
+  double route_distance_m = 0.0;
+  int reference = -1;      // the matched reference
+  int anomaly_pixels = 0;  // in the whole mask
+  dsp::TrackEstimate estimate{};
+  bool track_confirmed = false;
+  std::uint32_t alarms = 0;
+};
+static_assert(std::is_trivially_copyable_v<AnomalyStatus>);
+
 class Firmware {
  public:
   static Expected<std::unique_ptr<Firmware>> create(const FirmwareParams& params,
@@ -77,6 +120,7 @@ class Firmware {
   void control(std::int64_t now_ns);
   void safety(std::int64_t now_ns);
   void io(std::int64_t now_ns);
+  void anomaly(std::int64_t now_ns);
 
   // A button press (teach / patrol / reset), as the io task receives it.
   void press(MissionInput button, std::int64_t now_ns);
@@ -91,8 +135,25 @@ class Firmware {
   const dsp::Unwarper& unwarper() const { return unwarper_; }
   const dsp::RouteGeometry* route() const { return route_ ? &*route_ : nullptr; }
 
+  const AnomalyStatus& anomalyStatus() const { return anomaly_status_; }
+  // Every alarm so far, in order (appended by the io task once written).
+  const std::vector<AlarmEvent>& alarms() const { return alarms_; }
+  // The anomaly task's last live colour panorama, aligned matched reference
+  // and mask (anomaly panorama size; empty before the first frame).
+  const cv::Mat& anomalyLive() const { return anomaly_live_; }
+  const cv::Mat& anomalyReference() const { return anomaly_ref_; }
+  // The other bracketing reference, aligned (the matched one again at the
+  // route's ends).
+  const cv::Mat& anomalyOtherReference() const {
+    return other_is_matched_ ? anomaly_ref_ : anomaly_ref_other_;
+  }
+  const cv::Mat& anomalyMask() const { return anomaly_mask_; }
+  const dsp::PanoramaSpec& anomalyPanorama() const { return anomaly_spec_; }
+  const dsp::ParticleTracker* tracker() const { return tracker_ ? &*tracker_ : nullptr; }
+
  private:
-  Firmware(const FirmwareParams& params, const FirmwareDevices& devices, dsp::Unwarper unwarper);
+  Firmware(const FirmwareParams& params, const FirmwareDevices& devices, dsp::Unwarper unwarper,
+           std::optional<dsp::Unwarper> anomaly_unwarper, std::unique_ptr<dsp::AnomalyDetector> detector);
 
   // A reference on its way to the route file: the grey panorama the
   // navigation correlates and the colour one anomaly detection compares.
@@ -110,6 +171,10 @@ class Firmware {
   void finishTeach(std::int64_t now_ns);
   Expected<void> loadRoute();
   void drainTeachSlots(std::int64_t now_ns);
+  void offerAnomalyFrame(const dsp::NavigationState& nav);
+  void startPass();
+  void driveOutputs(std::int64_t now_ns);
+  void writeAlarms();
 
   FirmwareParams params_;
   FirmwareDevices devices_;
@@ -143,6 +208,41 @@ class Firmware {
   std::unique_ptr<dsp::Navigator> navigator_;
   bool route_valid_ = false;
   MissionDetail route_problem_;
+
+  // Anomaly task. Control hands over the raw frame and the navigation state
+  // in one slot; a frame offered while the slot is full is dropped.
+  struct AnomalyInput {
+    cv::Mat raw;  // allocated once, camera size
+    dsp::NavigationState nav{};
+    std::int64_t stamp_ns = 0;
+    std::uint64_t sequence = 0;
+    bool full = false;
+  };
+  // An alarm waiting for the io task: the event and its snapshot images.
+  struct AlarmSlot {
+    AlarmEvent event;
+    cv::Mat live, reference, mask;                // allocated once, anomaly panorama size
+    std::vector<float> particles_x, particles_y;  // reserved once
+  };
+  static constexpr std::size_t kAlarmSlots = 4;
+  dsp::PanoramaSpec anomaly_spec_;
+  std::optional<dsp::Unwarper> anomaly_unwarper_;
+  std::optional<dsp::BilinearRemap> anomaly_frontend_;  // colour, anomaly panorama
+  std::unique_ptr<dsp::AnomalyDetector> detector_;
+  std::optional<dsp::ParticleTracker> tracker_;
+  dsp::TrackGate gate_;
+  std::optional<AlarmLogic> alarm_logic_;
+  std::vector<cv::Mat> colour_refs_;  // loaded at PATROL entry
+  AnomalyInput anomaly_input_;
+  AnomalyStatus anomaly_status_{};
+  cv::Mat anomaly_live_, anomaly_ref_, anomaly_ref_other_, anomaly_mask_;
+  std::array<AlarmSlot, kAlarmSlots> alarm_slots_{};
+  std::size_t alarm_head_ = 0;
+  std::size_t alarm_count_ = 0;
+  std::size_t alarms_dropped_ = 0;
+  std::vector<AlarmEvent> alarms_;
+  bool events_file_ok_ = true;
+  bool other_is_matched_ = true;
 };
 
 }  // namespace vigil::app

@@ -43,8 +43,13 @@ struct SimOptions {
   // theta_delta, and the renderer's ground-truth mask, into out_dir/dataset.
   bool export_dataset = false;
   double export_every_m = 0.25;
-  // A few annotated PNGs (live, reference, truth stacked) into out_dir/frames.
+  // A few annotated PNGs (live, reference, mask, truth stacked) into out_dir/frames.
   bool record = false;
+  // The firmware's anomaly task: this method (dsp::anomalyMethods()), or
+  // empty for none. Every score_every-th processed frame is scored against
+  // the renderer's truth (metrics.json "anomaly", "tracking").
+  std::string anomaly_method = "dense";
+  int score_every = 2;
 };
 
 struct SimSummary {
@@ -57,6 +62,13 @@ struct SimSummary {
   double heading_rms_deg = 0.0;
   double realtime_factor = 0.0;     // simulated time / wall time
   std::vector<std::string> events;  // mission transitions, as log lines
+  // The anomaly task (when enabled): alarms raised, those attributed to no
+  // scenario object, per object, and the mean tracking error.
+  int alarms = 0;
+  int false_alarms = 0;
+  int suitcase_alarms = 0;
+  int person_alarms = 0;
+  std::optional<double> tracking_error_px;
 };
 
 // Errors: bad world file (names file, line, key), unwritable output folder.

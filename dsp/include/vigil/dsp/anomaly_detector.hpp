@@ -38,4 +38,12 @@ class AnomalyDetector {
   virtual void setMaxDisparity(int pixels) { (void)pixels; }
 };
 
+// Azimuth alignment of a reference with the live panorama (docs/algorithms.md
+// "Coordinates"): the live image looks like the reference rolled by
+// k = -theta_delta * W / (2 pi) columns, rounded.
+int liveShiftColumns(double theta_delta_rad, int width);
+// dst = np.roll(src, k, axis=1): column c of dst is column (c - k) mod W of
+// src. dst is allocated only when its size or type differs; src != dst.
+void rollColumns(const cv::Mat& src, int k, cv::Mat& dst);
+
 }  // namespace vigil::dsp

@@ -1,0 +1,79 @@
+#pragma once
+// Scores the firmware's anomaly task in a simulated patrol against the
+// renderer's ground truth: pixel errors (paper §6), tracking error and lock
+// time (§5), and which alarms belong to which scenario object (a suitcase, a
+// person) — the `anomaly` and `tracking` blocks of metrics.json
+// (docs/datasets.md "Simulated run").
+#include <optional>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+#include <opencv2/core.hpp>
+
+#include "vigil/app/alarm.hpp"
+#include "vigil/app/firmware.hpp"
+#include "vigil/drivers/sim/pose.hpp"
+#include "vigil/drivers/sim/world.hpp"
+#include "vigil/dsp/panorama.hpp"
+
+namespace vigil::app {
+
+struct AnomalyScoreParams {
+  // A truth blob smaller than this is not yet "visible" (the track gate's
+  // minimum: an object of fewer pixels cannot be confirmed).
+  int min_visible_pixels = 30;
+  // An alarm belongs to the visible object nearest in azimuth within this.
+  double attribute_azimuth_deg = 25.0;
+  // An object counts as visible for an alarm if seen within this time.
+  double recently_visible_s = 1.0;
+};
+
+class SimAnomalyScorer {
+ public:
+  SimAnomalyScorer(const drivers::sim::World& world, bool suitcase, bool person, dsp::PanoramaSpec spec,
+                   AnomalyScoreParams params = {});
+
+  // One frame the anomaly task processed: its mask and status, the truth mask
+  // rendered at the frame's capture pose and time.
+  void addFrame(double t_s, const drivers::sim::Pose2D& pose, const cv::Mat& mask, const cv::Mat& truth,
+                const AnomalyStatus& status);
+  // An alarm event, with the true pose at its frame.
+  void addAlarm(const AlarmEvent& alarm, double t_s, const drivers::sim::Pose2D& pose);
+
+  nlohmann::json anomalyJson(std::string_view method) const;
+  nlohmann::json trackingJson() const;
+
+  // For tests: alarms per object kind, and those attributed to none.
+  int alarmsFor(std::string_view kind) const;
+  int falseAlarms() const { return false_alarms_; }
+  std::optional<double> meanTrackingErrorPx() const;
+
+ private:
+  struct Object {
+    std::string kind;
+    std::optional<double> first_visible_s;
+    std::optional<double> last_visible_s;
+    std::optional<double> lock_s;   // first confirmed track on it, from first visibility
+    std::optional<double> alarm_s;  // first alarm attributed, from first visibility
+    int alarms = 0;
+  };
+  double objectAzimuthDeg(std::size_t i, double t_s, const drivers::sim::Pose2D& pose) const;
+
+  const drivers::sim::World& world_;
+  dsp::PanoramaSpec spec_;
+  AnomalyScoreParams params_;
+  std::vector<Object> objects_;
+  std::vector<bool> is_person_;
+  double fp_norm_sum_ = 0.0, fn_norm_sum_ = 0.0;
+  int scored_ = 0;              // frames with truth pixels
+  int empty_frames_ = 0;        // frames without
+  int false_alarm_frames_ = 0;  // ... that got mask pixels
+  double track_error_sum_ = 0.0;
+  int track_error_n_ = 0;
+  int confirmed_without_truth_ = 0;
+  int false_alarms_ = 0;
+  cv::Mat labels_, stats_, centroids_;
+};
+
+}  // namespace vigil::app

@@ -1,0 +1,152 @@
+// Track -> alarm logic (app/alarm.hpp), the alarm snapshot, and the azimuth
+// alignment helpers the anomaly task uses (dsp/anomaly_detector.hpp).
+#include <gtest/gtest.h>
+
+#include <opencv2/core.hpp>
+
+#include "vigil/app/alarm.hpp"
+#include "vigil/app/alarm_snapshot.hpp"
+#include "vigil/dsp/anomaly_detector.hpp"
+
+namespace vigil::app {
+namespace {
+
+const dsp::PanoramaSpec kSpec{720, 128, 25.0, -45.0};
+
+TrackObservation seen(double t_s, double route_m, float x_px, bool confirmed = true) {
+  TrackObservation o;
+  o.stamp_ns = static_cast<std::int64_t>(t_s * 1e9);
+  o.route_distance_m = route_m;
+  o.estimate.x_px = x_px;
+  o.estimate.y_px = 64.0f;
+  o.estimate.weight_share = 0.8f;
+  o.estimate.anomaly_pixels = 200;
+  o.confirmed = confirmed;
+  o.passing = confirmed;
+  return o;
+}
+
+TEST(AlarmLogic, OneAlarmPerFollowedObject) {
+  AlarmLogic logic({}, kSpec, "dense");
+  EXPECT_FALSE(logic.update(seen(0.0, 1.0, 100.0f, false)));
+  auto first = logic.update(seen(0.1, 1.0, 100.0f));
+  ASSERT_TRUE(first);
+  EXPECT_EQ(first->id, 1u);
+  EXPECT_EQ(first->methodName(), "dense");
+  EXPECT_NEAR(first->azimuth_deg, 50.0, 1e-9);  // 360 * 100 / 720
+  EXPECT_NEAR(first->elevation_deg, kSpec.elevationDeg(64.0), 1e-9);
+  // Followed while it drifts in azimuth (the robot passing it): no new alarm.
+  for (int i = 1; i < 60; ++i)
+    EXPECT_FALSE(logic.update(seen(0.1 + i * 0.07, 1.0 + i * 0.03, 100.0f + static_cast<float>(i) * 4.0f)));
+  EXPECT_EQ(logic.alarmsRaised(), 1u);
+}
+
+TEST(AlarmLogic, ReacquiredNearWhereItWasLostIsTheSameObject) {
+  AlarmLogic logic({}, kSpec, "robust");
+  ASSERT_TRUE(logic.update(seen(0.0, 2.0, 300.0f)));
+  EXPECT_FALSE(logic.update(seen(0.5, 2.2, 310.0f, false)));  // lost
+  EXPECT_FALSE(logic.update(seen(1.5, 2.8, 330.0f)));         // back, 15 deg on, 0.6 m on
+  EXPECT_EQ(logic.alarmsRaised(), 1u);
+}
+
+TEST(AlarmLogic, ADifferentBearingOrPlaceIsANewObject) {
+  AlarmLogic logic({}, kSpec, "dense");
+  ASSERT_TRUE(logic.update(seen(0.0, 2.0, 100.0f)));
+  EXPECT_FALSE(logic.update(seen(0.2, 2.0, 100.0f, false)));
+  // Same place on the route, opposite side of the robot.
+  auto second = logic.update(seen(0.4, 2.1, 460.0f));
+  ASSERT_TRUE(second);
+  EXPECT_EQ(second->id, 2u);
+  EXPECT_FALSE(logic.update(seen(0.5, 2.1, 460.0f, false)));
+  // Same bearing as the first, but 10 m further along the route.
+  EXPECT_TRUE(logic.update(seen(20.0, 12.0, 100.0f)));
+  EXPECT_EQ(logic.alarmsRaised(), 3u);
+}
+
+TEST(AlarmLogic, AJumpWhileConfirmedIsJudgedAfresh) {
+  AlarmLogic logic({}, kSpec, "dense");
+  ASSERT_TRUE(logic.update(seen(0.0, 2.0, 100.0f)));
+  // The filter moves to another blob 90 deg away without losing the track.
+  EXPECT_TRUE(logic.update(seen(0.07, 2.0, 280.0f)));
+  // ... and back to the first: that one was alarmed already.
+  EXPECT_FALSE(logic.update(seen(0.14, 2.0, 102.0f)));
+  EXPECT_EQ(logic.alarmsRaised(), 2u);
+}
+
+TEST(AlarmLogic, FailingFramesOfAConfirmedTrackAreIgnored) {
+  AlarmLogic logic({}, kSpec, "dense");
+  ASSERT_TRUE(logic.update(seen(0.0, 2.0, 100.0f)));
+  TrackObservation noise = seen(0.07, 2.0, 500.0f);
+  noise.passing = false;  // still confirmed (hysteresis), estimate elsewhere
+  EXPECT_FALSE(logic.update(noise));
+  EXPECT_FALSE(logic.update(seen(0.14, 2.0, 104.0f)));
+  EXPECT_EQ(logic.alarmsRaised(), 1u);
+}
+
+TEST(AlarmLogic, AzimuthWrapsAtStraightAhead) {
+  AlarmLogic logic({}, kSpec, "dense");
+  ASSERT_TRUE(logic.update(seen(0.0, 2.0, 715.0f)));  // 357.5 deg
+  EXPECT_FALSE(logic.update(seen(0.2, 2.0, 5.0f, false)));
+  EXPECT_FALSE(logic.update(seen(0.4, 2.0, 5.0f)));  // 2.5 deg: 5 deg away across the seam
+  EXPECT_EQ(logic.alarmsRaised(), 1u);
+  EXPECT_NEAR(azimuthDifferenceDeg(2.5, 357.5), 5.0, 1e-12);
+  EXPECT_NEAR(azimuthDifferenceDeg(357.5, 2.5), -5.0, 1e-12);
+}
+
+TEST(AlarmLogic, ANewPassAlarmsAgain) {
+  AlarmLogic logic({}, kSpec, "dense");
+  ASSERT_TRUE(logic.update(seen(0.0, 2.0, 100.0f)));
+  logic.newPass();
+  EXPECT_EQ(logic.objectsRemembered(), 0);
+  EXPECT_TRUE(logic.update(seen(60.0, 2.0, 100.0f)));
+}
+
+TEST(AlarmLogic, MemoryFullForgetsTheOldest) {
+  AlarmLogic logic({}, kSpec, "dense");
+  for (int i = 0; i < 70; ++i) {
+    ASSERT_TRUE(logic.update(seen(i, 10.0 * i, 100.0f))) << i;
+    logic.update(seen(i + 0.5, 10.0 * i, 100.0f, false));
+  }
+  EXPECT_EQ(logic.objectsRemembered(), 64);
+  EXPECT_EQ(logic.alarmsRaised(), 70u);
+}
+
+TEST(AlarmSnapshot, LiveWithMaskBesideTheReference) {
+  cv::Mat live(128, 720, CV_8UC3, cv::Scalar(10, 20, 30));
+  cv::Mat ref(128, 720, CV_8UC3, cv::Scalar(200, 100, 50));
+  cv::Mat mask(128, 720, CV_8UC1, cv::Scalar(0));
+  mask(cv::Rect(100, 50, 20, 20)).setTo(255);
+  AlarmEvent e;
+  e.id = 3;
+  e.x_px = 110;
+  e.y_px = 60;
+  const std::vector<float> xs{400.0f}, ys{20.0f};
+  const cv::Mat sheet = composeAlarmSnapshot(live, ref, mask, xs, ys, e, 25);
+  ASSERT_EQ(sheet.cols, 1440);
+  ASSERT_GT(sheet.rows, 128);
+  const int top = sheet.rows - 128;
+  EXPECT_EQ(sheet.at<cv::Vec3b>(top + 5, 5), cv::Vec3b(10, 20, 30));          // live, untouched
+  EXPECT_GT(sheet.at<cv::Vec3b>(top + 60, 110)[2], 120);                      // masked: tinted red
+  EXPECT_EQ(sheet.at<cv::Vec3b>(top + 20, 400), cv::Vec3b(0, 255, 255));      // a particle
+  EXPECT_EQ(sheet.at<cv::Vec3b>(top + 5, 720 + 5), cv::Vec3b(200, 100, 50));  // the reference
+}
+
+TEST(RollColumns, MatchesNumpyRoll) {
+  cv::Mat src(2, 5, CV_8UC3);
+  for (int y = 0; y < 2; ++y)
+    for (int x = 0; x < 5; ++x)
+      src.at<cv::Vec3b>(y, x) =
+          cv::Vec3b(static_cast<uchar>(x), static_cast<uchar>(y), static_cast<uchar>(x + y));
+  cv::Mat dst;
+  for (int k : {0, 1, 3, 5, -1, 7}) {
+    dsp::rollColumns(src, k, dst);
+    for (int y = 0; y < 2; ++y)
+      for (int x = 0; x < 5; ++x)
+        EXPECT_EQ(dst.at<cv::Vec3b>(y, x), src.at<cv::Vec3b>(y, ((x - k) % 5 + 5) % 5)) << k;
+  }
+  // live = roll(ref, k) means theta_delta = -k * 2 pi / W (algorithms.md).
+  EXPECT_EQ(dsp::liveShiftColumns(-3 * 2 * 3.14159265358979 / 720, 720), 3);
+}
+
+}  // namespace
+}  // namespace vigil::app
