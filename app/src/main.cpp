@@ -21,6 +21,7 @@ int main(int argc, char** argv) {
       vigil::app::addDemoCommand(app),
       vigil::app::addSimCommand(app),
       vigil::app::addSimEvalCommand(app),
+      vigil::app::addAnomalyEvalCommand(app),
   };
 
   try {

@@ -19,6 +19,25 @@ nlohmann::json optionalJson(const std::optional<double>& v) {
 
 }  // namespace
 
+void datasetTruth(const cv::Mat& object_mask, int min_pixels, cv::Mat& truth) {
+  CV_Assert(object_mask.type() == CV_8UC1);
+  cv::Mat labels, stats, centroids;
+  const int n = cv::connectedComponentsWithStats(object_mask, labels, stats, centroids, 8, CV_32S);
+  truth.create(object_mask.size(), CV_8UC1);
+  for (int y = 0; y < object_mask.rows; ++y) {
+    const auto* l = labels.ptr<int>(y);
+    auto* t = truth.ptr<std::uint8_t>(y);
+    for (int x = 0; x < object_mask.cols; ++x) {
+      const int label = l[x];
+      t[x] = label == 0 ? 0 : (stats.at<int>(label, cv::CC_STAT_AREA) >= min_pixels ? 255 : 128);
+    }
+  }
+  (void)n;
+  cv::Mat grown;
+  cv::dilate(object_mask, grown, cv::getStructuringElement(cv::MORPH_RECT, {3, 3}));
+  truth.setTo(128, grown & ~object_mask);
+}
+
 SimAnomalyScorer::SimAnomalyScorer(const drivers::sim::World& world, bool suitcase, bool person,
                                    dsp::PanoramaSpec spec, AnomalyScoreParams params)
     : world_(world), spec_(spec), params_(params) {
@@ -48,7 +67,8 @@ void SimAnomalyScorer::addFrame(double t_s, const drivers::sim::Pose2D& pose, co
     const auto* t = truth.ptr<std::uint8_t>(y);
     const auto* m = mask.ptr<std::uint8_t>(y);
     for (int x = 0; x < truth.cols; ++x) {
-      const bool anomalous = t[x] != 0;
+      if (t[x] == 128) continue;  // ignore: counts for neither
+      const bool anomalous = t[x] > 128;
       truth_px += anomalous ? 1 : 0;
       fp += !anomalous && m[x] != 0 ? 1 : 0;
       fn += anomalous && m[x] == 0 ? 1 : 0;
@@ -64,7 +84,8 @@ void SimAnomalyScorer::addFrame(double t_s, const drivers::sim::Pose2D& pose, co
   }
 
   // Truth blobs, each attributed to the object nearest in azimuth.
-  const int blobs = cv::connectedComponentsWithStats(truth, labels_, stats_, centroids_, 8, CV_32S);
+  cv::compare(truth, 128, anomalous_, cv::CMP_GT);
+  const int blobs = cv::connectedComponentsWithStats(anomalous_, labels_, stats_, centroids_, 8, CV_32S);
   const float w = static_cast<float>(truth.cols);
   std::optional<double> best_error;
   int best_object = -1;

@@ -229,6 +229,7 @@ Expected<SimSummary> runSimulation(const SimOptions& opt) {
   params.selector.policy = opt.reference_policy;
   params.teleop = teleop;
   params.route_file = route_dir / "route.vgr";
+  params.anomaly = opt.anomaly_params;
   params.anomaly.enabled = !opt.anomaly_method.empty();
   if (params.anomaly.enabled) params.anomaly.method = opt.anomaly_method;
   if (opt.write_files && params.anomaly.enabled) {
@@ -268,7 +269,7 @@ Expected<SimSummary> runSimulation(const SimOptions& opt) {
   int exported = 0;
   int exported_with_anomaly = 0;
   nlohmann::json dataset_meta;
-  cv::Mat truth_pano, truth_mask;
+  cv::Mat truth_pano, object_mask, truth_mask;
   auto writeDatasetFrame = [&](TimeNs stamp, int truth_pixels) -> Expected<void> {
     // Stems name the run, so that datasets of several runs merge by copying.
     char stem[96];
@@ -305,11 +306,12 @@ Expected<SimSummary> runSimulation(const SimOptions& opt) {
       return {};
     const Pose2D pose = poseAt(st.stamp_ns);
     const double t_s = static_cast<double>(st.stamp_ns) / 1e9;
-    renderer.renderPanorama(pose, t_s, anomaly_spec, truth_pano, &truth_mask);
+    renderer.renderPanorama(pose, t_s, anomaly_spec, truth_pano, &object_mask);
+    datasetTruth(object_mask, AnomalyScoreParams{}.min_visible_pixels, truth_mask);
     scorer.addFrame(t_s, pose, fw.anomalyMask(), truth_mask, st);
     if (!export_due) return {};
     next_export_m += opt.export_every_m;
-    const int truth_pixels = cv::countNonZero(truth_mask);
+    const int truth_pixels = cv::countNonZero(truth_mask == 255);
     if (opt.export_dataset)
       if (auto r = writeDatasetFrame(st.stamp_ns, truth_pixels); !r) return r;
     if (opt.record && travelled >= next_record_m) {

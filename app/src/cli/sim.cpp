@@ -9,6 +9,7 @@
 #include <memory>
 #include <string>
 
+#include "vigil/app/anomaly_config.hpp"
 #include "vigil/app/cli.hpp"
 #include "vigil/app/sim_run.hpp"
 #include "vigil/dsp/anomaly_factory.hpp"
@@ -36,7 +37,8 @@ struct SimCliOptions {
   bool fixed_exposure = false;
   bool export_dataset = false;
   bool record = false;
-  std::string anomaly_method = "dense";
+  std::string anomaly_method;
+  std::string anomaly_config;
 };
 
 int runSim(const SimCliOptions& cli) {
@@ -70,13 +72,19 @@ int runSim(const SimCliOptions& cli) {
   opt.auto_gain = !cli.fixed_exposure;
   opt.export_dataset = cli.export_dataset;
   opt.record = cli.record;
-  if (cli.anomaly_method == "none") {
+  if (!cli.anomaly_config.empty()) {
+    auto loaded = loadAnomalyConfig(cli.anomaly_config);
+    if (!loaded) return badInput(kName, loaded.error().message);
+    opt.anomaly_params = *loaded;
+  }
+  const std::string method = cli.anomaly_method.empty() ? opt.anomaly_params.method : cli.anomaly_method;
+  if (method == "none") {
     opt.anomaly_method.clear();
   } else {
     const auto methods = dsp::anomalyMethods();
-    if (std::find(methods.begin(), methods.end(), cli.anomaly_method) == methods.end())
-      return badInput(kName, "--anomaly-method: unknown method '" + cli.anomaly_method + "'");
-    opt.anomaly_method = cli.anomaly_method;
+    if (std::find(methods.begin(), methods.end(), method) == methods.end())
+      return badInput(kName, "--anomaly-method: unknown method '" + method + "'");
+    opt.anomaly_method = method;
   }
   auto result = runSimulation(opt);
   if (!result) return badInput(kName, result.error().message);
@@ -128,8 +136,9 @@ Command addSimCommand(CLI::App& app) {
                 "Write an anomaly dataset (ref/live/truth) into OUT/dataset");
   sub->add_flag("--record", opt->record, "Write annotated frames into OUT/frames");
   sub->add_option("--anomaly-method", opt->anomaly_method,
-                  "Anomaly task: diff | sparse | dense | robust | none")
-      ->capture_default_str();
+                  "Anomaly task: diff | sparse | dense | robust | none (default: the configuration's)");
+  sub->add_option("--anomaly-config", opt->anomaly_config,
+                  "Anomaly detection file (default: the built-in values, as config/anomaly.toml)");
   sub->add_flag("--fixed-exposure", opt->fixed_exposure,
                 "No automatic gain: lighting changes reach the images");
   return {sub, [opt] { return runSim(*opt); }};

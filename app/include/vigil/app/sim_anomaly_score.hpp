@@ -29,13 +29,21 @@ struct AnomalyScoreParams {
   double recently_visible_s = 1.0;
 };
 
+// The dataset truth (docs/datasets.md: 255 anomalous, 0 normal, 128 ignore)
+// from the renderer's object mask: a one-pixel band around every object is
+// "ignore" (its pixels are mixed: the panorama samples them half object, half
+// background), and so is every object blob smaller than min_pixels (too far
+// away to be seen by any method or confirmed by the track gate).
+void datasetTruth(const cv::Mat& object_mask, int min_pixels, cv::Mat& truth);
+
 class SimAnomalyScorer {
  public:
   SimAnomalyScorer(const drivers::sim::World& world, bool suitcase, bool person, dsp::PanoramaSpec spec,
                    AnomalyScoreParams params = {});
 
-  // One frame the anomaly task processed: its mask and status, the truth mask
-  // rendered at the frame's capture pose and time.
+  // One frame the anomaly task processed: its mask and status, the truth
+  // (datasetTruth of the renderer's mask at the frame's capture pose and
+  // time).
   void addFrame(double t_s, const drivers::sim::Pose2D& pose, const cv::Mat& mask, const cv::Mat& truth,
                 const AnomalyStatus& status);
   // An alarm event, with the true pose at its frame.
@@ -73,7 +81,7 @@ class SimAnomalyScorer {
   int track_error_n_ = 0;
   int confirmed_without_truth_ = 0;
   int false_alarms_ = 0;
-  cv::Mat labels_, stats_, centroids_;
+  cv::Mat anomalous_, labels_, stats_, centroids_;
 };
 
 }  // namespace vigil::app

@@ -12,6 +12,7 @@
 #include <nlohmann/json.hpp>
 
 #include "vigil/app/camera_config.hpp"
+#include "vigil/app/firmware.hpp"
 #include "vigil/dsp/expected.hpp"
 #include "vigil/dsp/route_model.hpp"
 
@@ -50,6 +51,9 @@ struct SimOptions {
   // the renderer's truth (metrics.json "anomaly", "tracking").
   std::string anomaly_method = "dense";
   int score_every = 2;
+  // Everything else of the anomaly task (config/anomaly.toml); its method is
+  // replaced by anomaly_method.
+  AnomalyTaskParams anomaly_params;
 };
 
 struct SimSummary {

@@ -1,0 +1,131 @@
+// The anomaly-detection file (config/anomaly.toml), read with toml++.
+#include "vigil/app/anomaly_config.hpp"
+
+#include <fstream>
+#include <sstream>
+#include <string>
+
+#include <toml++/toml.h>
+
+#include "toml_reader.hpp"
+#include "vigil/dsp/anomaly_factory.hpp"
+
+namespace vigil::app {
+
+namespace {
+
+using detail::location;
+using detail::Reader;
+
+float toFloat(double v) {
+  return static_cast<float>(v);
+}
+
+void readDiff(Reader& rd, const toml::table& t, dsp::DiffParams& p) {
+  rd.checkKeys(t, "diff", {"threshold"});
+  p.threshold = rd.integer(t, "diff", "threshold", 0, p.threshold);
+}
+
+void readSparse(Reader& rd, const toml::table& t, dsp::SparseLkParams& p) {
+  rd.checkKeys(t, "sparse",
+               {"grid_cols", "grid_rows", "window", "pyramid_levels", "max_iterations", "epsilon",
+                "max_disparity_px", "max_vertical_px", "max_residual", "mask_radius", "diff_threshold"});
+  p.grid_cols = rd.integer(t, "sparse", "grid_cols", 1, p.grid_cols);
+  p.grid_rows = rd.integer(t, "sparse", "grid_rows", 1, p.grid_rows);
+  p.window = rd.integer(t, "sparse", "window", 3, p.window);
+  p.pyramid_levels = rd.integer(t, "sparse", "pyramid_levels", 1, p.pyramid_levels);
+  p.max_iterations = rd.integer(t, "sparse", "max_iterations", 1, p.max_iterations);
+  p.epsilon = rd.number(t, "sparse", "epsilon", p.epsilon);
+  p.max_disparity_px = toFloat(rd.number(t, "sparse", "max_disparity_px", p.max_disparity_px));
+  p.max_vertical_px = toFloat(rd.number(t, "sparse", "max_vertical_px", p.max_vertical_px));
+  p.max_residual = toFloat(rd.number(t, "sparse", "max_residual", p.max_residual));
+  p.mask_radius = toFloat(rd.number(t, "sparse", "mask_radius", p.mask_radius));
+  p.diff_threshold = rd.integer(t, "sparse", "diff_threshold", 0, p.diff_threshold);
+}
+
+void readDense(Reader& rd, const toml::table& t, dsp::DenseAnomalyParams& p) {
+  rd.checkKeys(
+      t, "dense",
+      {"max_disparity", "rgb_threshold", "opening_size", "occlusion_cost", "truncation", "presmooth_sigma"});
+  p.max_disparity = rd.integer(t, "dense", "max_disparity", 0, p.max_disparity);
+  p.rgb_threshold = rd.integer(t, "dense", "rgb_threshold", 0, p.rgb_threshold);
+  p.opening_size = rd.integer(t, "dense", "opening_size", 1, p.opening_size);
+  p.stereo.occlusion_cost = rd.integer(t, "dense", "occlusion_cost", 0, p.stereo.occlusion_cost);
+  p.stereo.truncation = rd.integer(t, "dense", "truncation", 1, p.stereo.truncation);
+  p.stereo.presmooth_sigma = rd.number(t, "dense", "presmooth_sigma", p.stereo.presmooth_sigma);
+}
+
+void readTracker(Reader& rd, const toml::table& t, dsp::ParticleTrackerParams& p) {
+  rd.checkKeys(t, "tracker",
+               {"particles", "window", "roulette_fraction", "sigma_x_px", "sigma_y_px", "seed"});
+  p.particles = rd.integer(t, "tracker", "particles", 1, p.particles);
+  p.window = rd.integer(t, "tracker", "window", 1, p.window);
+  if (p.window % 2 == 0) rd.fail(rd.regionOf(t, "window"), "'tracker.window' must be odd");
+  p.roulette_fraction = rd.number(t, "tracker", "roulette_fraction", p.roulette_fraction);
+  if (p.roulette_fraction < 0.0 || p.roulette_fraction > 1.0)
+    rd.fail(rd.regionOf(t, "roulette_fraction"), "'tracker.roulette_fraction' must be in [0, 1]");
+  p.sigma_x_px = toFloat(rd.number(t, "tracker", "sigma_x_px", p.sigma_x_px));
+  p.sigma_y_px = toFloat(rd.number(t, "tracker", "sigma_y_px", p.sigma_y_px));
+  p.seed = static_cast<std::uint64_t>(rd.integer(t, "tracker", "seed", 0, static_cast<int>(p.seed)));
+}
+
+void readGate(Reader& rd, const toml::table& t, dsp::TrackGateParams& p) {
+  rd.checkKeys(t, "gate", {"min_weight_share", "min_anomaly_pixels", "confirm_frames", "lose_frames"});
+  p.min_weight_share = toFloat(rd.number(t, "gate", "min_weight_share", p.min_weight_share));
+  if (p.min_weight_share < 0.0f || p.min_weight_share >= 1.0f)
+    rd.fail(rd.regionOf(t, "min_weight_share"), "'gate.min_weight_share' must be in [0, 1)");
+  p.min_anomaly_pixels = rd.integer(t, "gate", "min_anomaly_pixels", 1, p.min_anomaly_pixels);
+  p.confirm_frames = rd.integer(t, "gate", "confirm_frames", 1, p.confirm_frames);
+  p.lose_frames = rd.integer(t, "gate", "lose_frames", 1, p.lose_frames);
+}
+
+void readAlarm(Reader& rd, const toml::table& t, AlarmParams& p) {
+  rd.checkKeys(t, "alarm", {"same_object_azimuth_deg", "same_object_route_m", "max_step_deg"});
+  p.same_object_azimuth_deg = rd.number(t, "alarm", "same_object_azimuth_deg", p.same_object_azimuth_deg);
+  p.same_object_route_m = rd.number(t, "alarm", "same_object_route_m", p.same_object_route_m);
+  p.max_step_deg = rd.number(t, "alarm", "max_step_deg", p.max_step_deg);
+}
+
+}  // namespace
+
+Expected<AnomalyTaskParams> parseAnomalyConfig(std::string_view toml_text, std::string_view source_name) {
+  toml::table root;
+  try {
+    root = toml::parse(toml_text, source_name);
+  } catch (const toml::parse_error& e) {
+    return makeError(location(source_name, e.source()) + ": " + std::string(e.description()));
+  }
+  Reader rd(source_name);
+  AnomalyTaskParams p;
+  rd.checkKeys(root, "",
+               {"method", "max_disparity", "panorama_width", "panorama_height", "diff", "sparse", "dense",
+                "tracker", "gate", "alarm"});
+  if (root.contains("method")) p.method = rd.string(root, "", "method");
+  p.detector.max_disparity_px = rd.integer(root, "", "max_disparity", 0, 0);
+  p.panorama_width = rd.integer(root, "", "panorama_width", 8, p.panorama_width);
+  p.panorama_height = rd.integer(root, "", "panorama_height", 1, p.panorama_height);
+  if (const auto* t = rd.table(root, "", "diff", false)) readDiff(rd, *t, p.detector.diff);
+  if (const auto* t = rd.table(root, "", "sparse", false)) readSparse(rd, *t, p.detector.sparse);
+  if (const auto* t = rd.table(root, "", "dense", false)) readDense(rd, *t, p.detector.dense);
+  if (const auto* t = rd.table(root, "", "tracker", false)) readTracker(rd, *t, p.tracker);
+  if (const auto* t = rd.table(root, "", "gate", false)) readGate(rd, *t, p.gate);
+  if (const auto* t = rd.table(root, "", "alarm", false)) readAlarm(rd, *t, p.alarm);
+  if (rd.failed()) return rd.error();
+  // Each method checks its own parameters as a whole (odd sizes, ranges).
+  for (const std::string_view m : dsp::anomalyMethods())
+    if (auto d = dsp::makeAnomalyDetector(m, p.detector); !d)
+      return makeError(std::string(source_name) + ": [" + std::string(m) + "]: " + d.error().message);
+  if (auto d = dsp::makeAnomalyDetector(p.method, p.detector); !d)
+    return makeError(location(source_name, rd.regionOf(root, "method")) + ": " + d.error().message);
+  return p;
+}
+
+Expected<AnomalyTaskParams> loadAnomalyConfig(const std::filesystem::path& path) {
+  std::ifstream in(path);
+  if (!in) return makeError(path.string() + ": cannot read");
+  std::stringstream text;
+  text << in.rdbuf();
+  return parseAnomalyConfig(text.str(), path.string());
+}
+
+}  // namespace vigil::app

@@ -1,0 +1,100 @@
+// config/anomaly.toml and its parser (app/anomaly_config.hpp).
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <string>
+
+#include "vigil/app/anomaly_config.hpp"
+
+namespace vigil::app {
+namespace {
+
+Expected<AnomalyTaskParams> parse(const std::string& text) {
+  return parseAnomalyConfig(text, "a.toml");
+}
+
+std::string errorOf(const std::string& text) {
+  auto r = parse(text);
+  EXPECT_FALSE(r) << text;
+  return r ? std::string() : r.error().message;
+}
+
+TEST(AnomalyConfig, ShippedFileEqualsTheBuiltInDefaults) {
+  auto r = loadAnomalyConfig(std::filesystem::path(VIGIL_SOURCE_DIR) / "config/anomaly.toml");
+  ASSERT_TRUE(r) << r.error().message;
+  const AnomalyTaskParams d;
+  EXPECT_EQ(r->method, d.method);
+  EXPECT_EQ(r->panorama_width, d.panorama_width);
+  EXPECT_EQ(r->panorama_height, d.panorama_height);
+  EXPECT_EQ(r->detector.max_disparity_px, d.detector.max_disparity_px);
+  EXPECT_EQ(r->detector.diff.threshold, d.detector.diff.threshold);
+  const auto &s = r->detector.sparse, &ds = d.detector.sparse;
+  EXPECT_EQ(s.grid_cols, ds.grid_cols);
+  EXPECT_EQ(s.grid_rows, ds.grid_rows);
+  EXPECT_EQ(s.window, ds.window);
+  EXPECT_EQ(s.pyramid_levels, ds.pyramid_levels);
+  EXPECT_EQ(s.max_iterations, ds.max_iterations);
+  EXPECT_DOUBLE_EQ(s.epsilon, ds.epsilon);
+  EXPECT_FLOAT_EQ(s.max_disparity_px, ds.max_disparity_px);
+  EXPECT_FLOAT_EQ(s.max_vertical_px, ds.max_vertical_px);
+  EXPECT_FLOAT_EQ(s.max_residual, ds.max_residual);
+  EXPECT_FLOAT_EQ(s.mask_radius, ds.mask_radius);
+  EXPECT_EQ(s.diff_threshold, ds.diff_threshold);
+  const auto &e = r->detector.dense, &de = d.detector.dense;
+  EXPECT_EQ(e.max_disparity, de.max_disparity);
+  EXPECT_EQ(e.rgb_threshold, de.rgb_threshold);
+  EXPECT_EQ(e.opening_size, de.opening_size);
+  EXPECT_EQ(e.stereo.occlusion_cost, de.stereo.occlusion_cost);
+  EXPECT_EQ(e.stereo.truncation, de.stereo.truncation);
+  EXPECT_DOUBLE_EQ(e.stereo.presmooth_sigma, de.stereo.presmooth_sigma);
+  EXPECT_EQ(r->tracker.particles, d.tracker.particles);
+  EXPECT_EQ(r->tracker.window, d.tracker.window);
+  EXPECT_DOUBLE_EQ(r->tracker.roulette_fraction, d.tracker.roulette_fraction);
+  EXPECT_FLOAT_EQ(r->tracker.sigma_x_px, d.tracker.sigma_x_px);
+  EXPECT_FLOAT_EQ(r->tracker.sigma_y_px, d.tracker.sigma_y_px);
+  EXPECT_EQ(r->tracker.seed, d.tracker.seed);
+  EXPECT_FLOAT_EQ(r->gate.min_weight_share, d.gate.min_weight_share);
+  EXPECT_EQ(r->gate.min_anomaly_pixels, d.gate.min_anomaly_pixels);
+  EXPECT_EQ(r->gate.confirm_frames, d.gate.confirm_frames);
+  EXPECT_EQ(r->gate.lose_frames, d.gate.lose_frames);
+  EXPECT_DOUBLE_EQ(r->alarm.same_object_azimuth_deg, d.alarm.same_object_azimuth_deg);
+  EXPECT_DOUBLE_EQ(r->alarm.same_object_route_m, d.alarm.same_object_route_m);
+  EXPECT_DOUBLE_EQ(r->alarm.max_step_deg, d.alarm.max_step_deg);
+}
+
+TEST(AnomalyConfig, EmptyFileGivesTheDefaults) {
+  auto r = parse("");
+  ASSERT_TRUE(r) << r.error().message;
+  EXPECT_EQ(r->method, "dense");
+}
+
+TEST(AnomalyConfig, ValuesAreRead) {
+  auto r = parse("method = \"sparse\"\n[dense]\nrgb_threshold = 60\n[gate]\nconfirm_frames = 4\n");
+  ASSERT_TRUE(r) << r.error().message;
+  EXPECT_EQ(r->method, "sparse");
+  EXPECT_EQ(r->detector.dense.rgb_threshold, 60);
+  EXPECT_EQ(r->gate.confirm_frames, 4);
+}
+
+TEST(AnomalyConfig, ErrorsNameTheFileLineAndKey) {
+  EXPECT_EQ(errorOf("[dense]\nrgb_treshold = 60\n").rfind("a.toml:2:", 0), 0u);
+  EXPECT_NE(errorOf("[dense]\nrgb_treshold = 60\n").find("unknown key 'dense.rgb_treshold'"),
+            std::string::npos);
+  EXPECT_NE(errorOf("[dense]\nrgb_threshold = \"high\"\n").find("'dense.rgb_threshold' must be an integer"),
+            std::string::npos);
+  EXPECT_NE(errorOf("[tracker]\nwindow = 24\n").find("'tracker.window' must be odd"), std::string::npos);
+  EXPECT_NE(errorOf("[gate]\nmin_weight_share = 1.5\n").find("a.toml:2"), std::string::npos);
+  EXPECT_NE(errorOf("method = \"magic\"\n").find("unknown anomaly method 'magic'"), std::string::npos);
+  EXPECT_NE(errorOf("[dense]\nopening_size = 4\n").find("[dense]"), std::string::npos);
+  EXPECT_NE(errorOf("[dense\n").find("a.toml:1"), std::string::npos);
+  EXPECT_NE(errorOf("colour = 3\n").find("unknown key 'colour'"), std::string::npos);
+}
+
+TEST(AnomalyConfig, MissingFileIsAnError) {
+  auto r = loadAnomalyConfig("/nonexistent/anomaly.toml");
+  ASSERT_FALSE(r);
+  EXPECT_NE(r.error().message.find("cannot read"), std::string::npos);
+}
+
+}  // namespace
+}  // namespace vigil::app
