@@ -48,6 +48,7 @@ bench: release
 	build/release/tests/bench/bench_anomaly_sparse $(BENCH_ARGS) --benchmark_out=build/bench/anomaly_sparse.json
 	build/release/tests/bench/bench_sim_render $(BENCH_ARGS) --benchmark_out=build/bench/sim_render.json
 	build/release/tests/bench/bench_anomaly_dense $(BENCH_ARGS) --benchmark_out=build/bench/anomaly_dense.json
+	build/release/tests/bench/bench_anomaly_robust $(BENCH_ARGS) --benchmark_out=build/bench/anomaly_robust.json
 
 # The closed-loop acceptance table: 3 worlds x 10 seeds x 4 cases (~1 h on
 # this machine). Markdown in build/sim-eval/sim-eval.md.

@@ -31,6 +31,12 @@ constexpr std::array kMethods{
              if (!d) return makeError("dense: " + d.error().message);
              return std::unique_ptr<AnomalyDetector>(std::make_unique<DenseStereoDetector>(std::move(*d)));
            }},
+    Method{"robust",
+           [](const AnomalyDetectorParams& p) -> Expected<std::unique_ptr<AnomalyDetector>> {
+             auto d = RobustStereoDetector::create(p.robust);
+             if (!d) return makeError("robust: " + d.error().message);
+             return std::unique_ptr<AnomalyDetector>(std::make_unique<RobustStereoDetector>(std::move(*d)));
+           }},
 };
 
 constexpr auto kNames = [] {

@@ -1,6 +1,6 @@
 #pragma once
 // Builds an anomaly detector by method name (configuration and CLI:
-// "diff", "sparse"; "dense" and "robust" register here when they exist).
+// "diff", "sparse", "dense", "robust").
 #include <memory>
 #include <span>
 #include <string_view>
@@ -8,6 +8,7 @@
 #include "vigil/dsp/anomaly_dense.hpp"
 #include "vigil/dsp/anomaly_detector.hpp"
 #include "vigil/dsp/anomaly_diff.hpp"
+#include "vigil/dsp/anomaly_robust.hpp"
 #include "vigil/dsp/anomaly_sparse.hpp"
 #include "vigil/dsp/expected.hpp"
 
@@ -18,6 +19,7 @@ struct AnomalyDetectorParams {
   DiffParams diff;
   SparseLkParams sparse;
   DenseAnomalyParams dense;
+  RobustAnomalyParams robust;
   // Passed to setMaxDisparity when > 0 (0 keeps each method's default).
   int max_disparity_px = 0;
 };

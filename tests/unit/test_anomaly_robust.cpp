@@ -1,0 +1,307 @@
+// The `robust` anomaly method (docs/anomaly.md "Robust"): lighting changes
+// since teaching (a global gain, a smooth ramp, a lamp's soft-edged region)
+// give an empty mask where `dense` flags much; a pasted textured box is still
+// found; pure parallax is not anomalous; with two bracketing references only
+// what differs from both is flagged; no allocation per frame.
+#include <gtest/gtest.h>
+
+#include <cstdio>
+#include <filesystem>
+
+#include <opencv2/core.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include "allocation_counter.hpp"
+#include "test_data.hpp"
+#include "vigil/dsp/anomaly_dense.hpp"
+#include "vigil/dsp/anomaly_factory.hpp"
+#include "vigil/dsp/anomaly_robust.hpp"
+
+namespace {
+
+using vigil::dsp::DenseStereoDetector;
+using vigil::dsp::RobustAnomalyParams;
+using vigil::dsp::RobustStereoDetector;
+
+constexpr int kW = 720;
+constexpr int kH = 128;
+
+RobustStereoDetector makeRobust(const RobustAnomalyParams& params = {}) {
+  auto d = RobustStereoDetector::create(params);
+  EXPECT_TRUE(d.hasValue()) << (d ? "" : d.error().message);
+  return std::move(d).value();
+}
+
+DenseStereoDetector makeDense() {
+  auto d = DenseStereoDetector::create();
+  EXPECT_TRUE(d.hasValue());
+  return std::move(d).value();
+}
+
+// The scene of test_anomaly_dense.cpp: smoothed colour noise, full contrast.
+cv::Mat texture(cv::Size size, unsigned seed, double sigma) {
+  cv::Mat noise(size, CV_8UC3);
+  cv::RNG rng(seed);
+  rng.fill(noise, cv::RNG::UNIFORM, 0, 256);
+  cv::Mat smooth;
+  cv::GaussianBlur(noise, smooth, cv::Size(0, 0), sigma);
+  cv::normalize(smooth, smooth, 0, 255, cv::NORM_MINMAX);
+  return smooth;
+}
+
+// A reddish textured object at half the scene's contrast, as in the dense test.
+cv::Mat withBox(const cv::Mat& image, cv::Rect box, unsigned seed) {
+  cv::Mat out = image.clone();
+  cv::Mat object;
+  texture(box.size(), seed, 1.0).convertTo(object, CV_8UC3, 0.5);
+  object += cv::Scalar(30, 40, 120);
+  object.copyTo(out(box));
+  return out;
+}
+
+// The view from a little aside: the panorama rolled by `shift` columns.
+cv::Mat roll(const cv::Mat& image, int shift) {
+  cv::Mat out(image.size(), image.type());
+  const int w = image.cols;
+  image.colRange(shift, w).copyTo(out.colRange(0, w - shift));
+  image.colRange(0, shift).copyTo(out.colRange(w - shift, w));
+  return out;
+}
+
+// image x gain (per pixel, CV_32FC1) plus sensor noise of sigma 2 levels.
+cv::Mat relit(const cv::Mat& image, const cv::Mat& gain, unsigned seed) {
+  cv::Mat f;
+  image.convertTo(f, CV_32FC3);
+  cv::Mat gain3;
+  cv::merge(std::vector<cv::Mat>{gain, gain, gain}, gain3);
+  f = f.mul(gain3);
+  cv::Mat noise(image.size(), CV_32FC3);
+  cv::RNG rng(seed);
+  rng.fill(noise, cv::RNG::NORMAL, 0.0, 2.0);
+  f += noise;
+  cv::Mat out;
+  f.convertTo(out, CV_8UC3);
+  return out;
+}
+
+double recall(const cv::Mat& mask, cv::Rect box) {
+  return static_cast<double>(cv::countNonZero(mask(box))) / box.area();
+}
+
+int outside(const cv::Mat& mask, cv::Rect box) {
+  cv::Mat m = mask.clone();
+  m(box).setTo(0);
+  return cv::countNonZero(m);
+}
+
+TEST(RobustAnomaly, IdenticalImagesGiveAnEmptyMask) {
+  RobustStereoDetector detector = makeRobust();
+  const cv::Mat pano = texture({kW, kH}, 1, 1.5);
+  cv::Mat mask;
+  detector.detect(pano, pano, mask);
+  ASSERT_EQ(mask.type(), CV_8UC1);
+  ASSERT_EQ(mask.size(), pano.size());
+  EXPECT_EQ(cv::countNonZero(mask), 0);
+  EXPECT_EQ(detector.name(), "robust");
+  EXPECT_EQ(detector.effectiveMaxDisparity(), 32);  // default at 720 px
+}
+
+TEST(RobustAnomaly, ShiftedPanoramaIsNotAnomalousButAPastedBoxIs) {
+  RobustStereoDetector detector = makeRobust();
+  const cv::Mat reference = texture({kW, kH}, 2, 1.5);
+  const cv::Mat live = roll(reference, 9);
+  cv::Mat mask;
+  detector.detect(live, reference, mask);
+  EXPECT_EQ(cv::countNonZero(mask), 0) << "pure shift flagged";
+
+  const cv::Rect box(300, 40, 60, 48);
+  detector.detect(withBox(live, box, 77), reference, mask);
+  std::printf("robust synthetic box: recall %.3f, %d pixels flagged outside\n", recall(mask, box),
+              outside(mask, box));
+  EXPECT_GE(recall(mask, box), 0.9);
+  EXPECT_LE(outside(mask, box), box.area() / 10);
+}
+
+// Lighting since teaching: a global gain of 0.6, a horizontal ramp from 1 to
+// 0.5, and a lamp switched off over a rectangle (gain 0.35 with soft edges,
+// as the simulator's LampRegion), each with sensor noise, each on a 9 px
+// parallax. `dense` flags much of it; `robust` gives an empty mask.
+TEST(RobustAnomaly, LightingChangesGiveAnEmptyMaskWhereDenseFlagsMuch) {
+  const cv::Mat reference = texture({kW, kH}, 3, 1.5);
+  const cv::Mat view = roll(reference, 9);
+  cv::Mat global(kH, kW, CV_32FC1, cv::Scalar(0.6));
+  cv::Mat ramp(kH, kW, CV_32FC1);
+  for (int x = 0; x < kW; ++x) ramp.col(x).setTo(1.0 - 0.5 * x / (kW - 1));
+  cv::Mat lamp(kH, kW, CV_32FC1, cv::Scalar(1.0));
+  lamp(cv::Rect(200, 0, 260, 90)).setTo(0.35);
+  cv::GaussianBlur(lamp, lamp, cv::Size(0, 0), 8.0);  // soft edges, ~16 px wide
+  struct Case {
+    const char* name;
+    const cv::Mat* gain;
+  };
+  RobustStereoDetector robust = makeRobust();
+  DenseStereoDetector dense = makeDense();
+  unsigned seed = 10;
+  for (const Case& c : {Case{"global gain 0.6", &global}, Case{"ramp 1 -> 0.5", &ramp},
+                        Case{"lamp off (0.35, soft edges)", &lamp}}) {
+    const cv::Mat live = relit(view, *c.gain, seed++);
+    cv::Mat robust_mask, dense_mask;
+    robust.detect(live, reference, robust_mask);
+    dense.detect(live, reference, dense_mask);
+    const int robust_flagged = cv::countNonZero(robust_mask);
+    const int dense_flagged = cv::countNonZero(dense_mask);
+    std::printf("%s: robust flags %d pixels, dense %d (of %d)\n", c.name, robust_flagged, dense_flagged,
+                kW * kH);
+    EXPECT_EQ(robust_flagged, 0) << c.name;
+    EXPECT_GE(dense_flagged, kW * kH / 20) << c.name;
+  }
+}
+
+// The box is still found in a dimmed scene.
+TEST(RobustAnomaly, PastedBoxIsFoundUnderChangedLighting) {
+  RobustStereoDetector detector = makeRobust();
+  const cv::Mat reference = texture({kW, kH}, 4, 1.5);
+  const cv::Rect box(420, 50, 60, 48);
+  cv::Mat gain(kH, kW, CV_32FC1, cv::Scalar(0.6));
+  const cv::Mat live = relit(withBox(roll(reference, 9), box, 78), gain, 21);
+  cv::Mat mask;
+  detector.detect(live, reference, mask);
+  std::printf("robust box at gain 0.6: recall %.3f, %d pixels flagged outside\n", recall(mask, box),
+              outside(mask, box));
+  EXPECT_GE(recall(mask, box), 0.9);
+  EXPECT_LE(outside(mask, box), box.area() / 10);
+}
+
+TEST(RobustAnomaly, BracketedFlagsOnlyWhatDiffersFromBothReferences) {
+  RobustStereoDetector detector = makeRobust();
+  const cv::Mat scene = texture({kW, kH}, 5, 1.5);
+  const cv::Mat reference = scene;
+  const cv::Mat other = roll(scene, 14);  // the next reference along the route, further aside
+  const cv::Rect object(100, 40, 60, 48);
+  // Something in `reference` only (taught with a chair that has since been
+  // moved, or a reference misaligned there): the live view agrees with the
+  // other reference.
+  const cv::Rect only_in_reference(500, 30, 60, 48);
+  const cv::Mat reference_with_chair = withBox(reference, only_in_reference, 90);
+  const cv::Mat live = withBox(roll(scene, 7), object, 91);
+
+  cv::Mat single, bracketed;
+  detector.detect(live, reference_with_chair, single);
+  detector.detectBracketed(live, reference_with_chair, other, bracketed);
+  const cv::Rect seen_at(only_in_reference.x - 7, only_in_reference.y, only_in_reference.width,
+                         only_in_reference.height);
+  std::printf(
+      "bracketed: new object recall %.3f; reference-only change %d pixels flagged (single reference: %d)\n",
+      recall(bracketed, object), cv::countNonZero(bracketed(seen_at)), cv::countNonZero(single(seen_at)));
+  EXPECT_GE(recall(bracketed, object), 0.9);
+  EXPECT_GT(cv::countNonZero(single(seen_at)), seen_at.area() / 2)
+      << "the single-reference test sees the change";
+  EXPECT_EQ(cv::countNonZero(bracketed(seen_at)), 0) << "a change against one reference only";
+  EXPECT_LE(outside(bracketed, object), object.area() / 10);
+}
+
+TEST(RobustAnomaly, GreyInputWorksToo) {
+  RobustStereoDetector detector = makeRobust();
+  cv::Mat grey;
+  cv::cvtColor(texture({360, 64}, 6, 1.5), grey, cv::COLOR_BGR2GRAY);
+  cv::Mat mask;
+  detector.detect(grey, grey, mask);
+  EXPECT_EQ(cv::countNonZero(mask), 0);
+  EXPECT_EQ(detector.effectiveMaxDisparity(), 16);  // default at 360 px
+  detector.setMaxDisparity(8);
+  detector.detect(grey, grey, mask);
+  EXPECT_EQ(detector.effectiveMaxDisparity(), 8);
+}
+
+TEST(RobustAnomaly, RejectsBadParameters) {
+  auto rejects = [](auto change) {
+    RobustAnomalyParams p;
+    change(p);
+    return !RobustStereoDetector::create(p).hasValue();
+  };
+  EXPECT_TRUE(rejects([](RobustAnomalyParams& p) { p.opening_size = 4; }));
+  EXPECT_TRUE(rejects([](RobustAnomalyParams& p) { p.score_window = 0; }));
+  EXPECT_TRUE(rejects([](RobustAnomalyParams& p) { p.normalise.window = 8; }));
+  EXPECT_TRUE(rejects([](RobustAnomalyParams& p) { p.normalise.sigma_floor = 0.0f; }));
+  EXPECT_TRUE(rejects([](RobustAnomalyParams& p) { p.structure_threshold = 0.0; }));
+  EXPECT_TRUE(rejects([](RobustAnomalyParams& p) { p.chroma_threshold = -0.1; }));
+  EXPECT_TRUE(rejects([](RobustAnomalyParams& p) { p.min_blob_area = -1; }));
+  EXPECT_TRUE(rejects([](RobustAnomalyParams& p) { p.max_disparity = 400; }));
+  EXPECT_TRUE(rejects([](RobustAnomalyParams& p) { p.stereo.occlusion_cost = 0; }));
+  EXPECT_FALSE(rejects([](RobustAnomalyParams&) {}));
+}
+
+TEST(RobustAnomaly, RegisteredInTheFactory) {
+  auto detector = vigil::dsp::makeAnomalyDetector("robust");
+  ASSERT_TRUE(detector.hasValue()) << detector.error().message;
+  EXPECT_EQ((*detector)->name(), "robust");
+}
+
+TEST(RobustAnomaly, NoAllocationPerFrame) {
+  cv::setNumThreads(1);  // as the anomaly task runs OpenCV
+  RobustStereoDetector detector = makeRobust();
+  const cv::Mat reference = texture({kW, kH}, 7, 1.5);
+  const cv::Mat other = roll(reference, 5);
+  const cv::Mat live = withBox(roll(reference, 3), cv::Rect(300, 40, 60, 48), 92);
+  cv::Mat mask;
+  detector.detect(live, reference, mask);
+  detector.detectBracketed(live, reference, other, mask);
+  const std::uint8_t* mask_data = mask.data;
+  {
+    vigil::test::AllocationScope scope;
+    for (int i = 0; i < 5; ++i) detector.detect(live, reference, mask);
+    EXPECT_EQ(scope.count(), 0U) << "detect";
+  }
+  {
+    vigil::test::AllocationScope scope;
+    for (int i = 0; i < 5; ++i) detector.detectBracketed(live, reference, other, mask);
+    EXPECT_EQ(scope.count(), 0U) << "detectBracketed";
+  }
+  EXPECT_EQ(mask.data, mask_data);
+}
+
+struct Pair {
+  cv::Mat left;
+  cv::Mat right;
+  cv::Mat nonocc;
+};
+
+Pair loadPair(const std::filesystem::path& dir) {
+  Pair p{cv::imread((dir / "imL.png").string(), cv::IMREAD_COLOR),
+         cv::imread((dir / "imR.png").string(), cv::IMREAD_COLOR),
+         cv::imread((dir / "nonocc.png").string(), cv::IMREAD_GRAYSCALE)};
+  EXPECT_FALSE(p.left.empty() || p.right.empty() || p.nonocc.empty()) << dir;
+  return p;
+}
+
+// Requirement: real parallax without anomalies (Middlebury left as the
+// reference, right as live) flags at most 1 % as many pixels as are
+// non-occluded.
+TEST(RobustAnomaly, MiddleburyParallaxPairFlagsAtMostOnePercent) {
+  VIGIL_REQUIRE_SHARED_DATA(data, "middlebury-v2");
+  for (const char* scene : {"tsukuba", "venus"}) {
+    const Pair p = loadPair(data / scene);
+    RobustStereoDetector detector = makeRobust();
+    cv::Mat mask;
+    detector.detect(p.right, p.left, mask);
+    const double flagged = 100.0 * cv::countNonZero(mask) / cv::countNonZero(p.nonocc == 255);
+    std::printf("robust, %s parallax pair: %.2f %% flagged (D = %d)\n", scene, flagged,
+                detector.effectiveMaxDisparity());
+    EXPECT_LE(flagged, 1.0) << scene;
+  }
+}
+
+TEST(RobustAnomaly, MiddleburyPastedBoxIsFound) {
+  VIGIL_REQUIRE_SHARED_DATA(data, "middlebury-v2");
+  const Pair p = loadPair(data / "tsukuba");
+  RobustStereoDetector detector = makeRobust();
+  const cv::Rect box(150, 120, 60, 40);
+  cv::Mat mask;
+  detector.detect(withBox(p.right, box, 5), p.left, mask);
+  std::printf("robust, tsukuba pasted box: recall %.3f, %d pixels flagged outside\n", recall(mask, box),
+              outside(mask, box));
+  EXPECT_GE(recall(mask, box), 0.9);
+}
+
+}  // namespace
