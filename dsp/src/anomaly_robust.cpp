@@ -47,18 +47,22 @@ void toGrey(const cv::Mat& image, cv::Mat& grey) {
 // in §4.2).
 template <int C>
 void scorePairs(const cv::Mat& reference, const cv::Mat& live, const cv::Mat& z_ref, const cv::Mat& z_live,
-                const cv::Mat& disparity, const cv::Mat& occluded, const RobustAnomalyParams& params,
-                cv::Mat& pair_score) {
+                const cv::Mat& shade_ref, const cv::Mat& shade_live, const cv::Mat& disparity,
+                const cv::Mat& occluded, const RobustAnomalyParams& params, cv::Mat& pair_score) {
   const float inv_structure = static_cast<float>(1.0 / params.structure_threshold);
   const bool use_chroma = C == 3 && params.chroma_threshold > 0.0;
   const float inv_chroma = use_chroma ? static_cast<float>(1.0 / params.chroma_threshold) : 0.0f;
   const int min_sum = params.chroma_min_sum;
+  const bool use_shade = params.shade_threshold > 0.0;
+  const float inv_shade = use_shade ? static_cast<float>(1.0 / params.shade_threshold) : 0.0f;
   const int w = reference.cols;
   for (int y = 0; y < reference.rows; ++y) {
     const auto* ref = reference.ptr<std::uint8_t>(y);
     const auto* liv = live.ptr<std::uint8_t>(y);
     const auto* zr = z_ref.ptr<float>(y);
     const auto* zl = z_live.ptr<float>(y);
+    const auto* hr = shade_ref.ptr<float>(y);
+    const auto* hl = shade_live.ptr<float>(y);
     const auto* d = disparity.ptr<std::int16_t>(y);
     const auto* occ = occluded.ptr<std::uint8_t>(y);
     auto* out = pair_score.ptr<float>(y);
@@ -67,6 +71,7 @@ void scorePairs(const cv::Mat& reference, const cv::Mat& live, const cv::Mat& z_
       if (occ[x] != 0) continue;
       const int xl = x - d[x];
       float s = std::abs(zr[x] - zl[xl]) * inv_structure;
+      if (use_shade) s += std::abs(hr[x] - hl[xl]) * inv_shade;
       if (use_chroma) {
         const std::uint8_t* a = ref + 3 * x;
         const std::uint8_t* b = liv + 3 * xl;
@@ -87,36 +92,46 @@ void scorePairs(const cv::Mat& reference, const cv::Mat& live, const cv::Mat& z_
   }
 }
 
-// change = 255 where the mean of `score` over a window x window box (zeros
-// outside the image) exceeds 1, else 0. Running sums, allocation-free
-// (column_sum: one float per column).
-void boxMeanAboveOne(const cv::Mat& score, int window, std::vector<float>& column_sum, cv::Mat& change) {
-  const int w = score.cols;
-  const int h = score.rows;
+// dst = the mean of src (CV_32FC1) over a window x window box cut at the
+// image border (divided by the pixels inside). Running sums; allocation-free
+// once column_sum has held a row (cv::blur builds a filter engine per call).
+void boxMean(const cv::Mat& src, int window, std::vector<float>& column_sum, cv::Mat& dst) {
+  const int w = src.cols;
+  const int h = src.rows;
   const int half = window / 2;
-  const float area = static_cast<float>(window * window);
+  dst.create(src.size(), CV_32FC1);
   column_sum.assign(static_cast<std::size_t>(w), 0.0f);  // capacity kept: no allocation after the first
   float* cs = column_sum.data();
-  for (int r = 0; r < std::min(half, h); ++r) {
-    const auto* s = score.ptr<float>(r);
+  int rows_in = 0;
+  for (int r = 0; r < std::min(half, h); ++r, ++rows_in) {
+    const auto* s = src.ptr<float>(r);
     for (int x = 0; x < w; ++x) cs[x] += s[x];
   }
   for (int y = 0; y < h; ++y) {
     if (y + half < h) {
-      const auto* s = score.ptr<float>(y + half);
+      const auto* s = src.ptr<float>(y + half);
       for (int x = 0; x < w; ++x) cs[x] += s[x];
+      ++rows_in;
     }
     if (y - half - 1 >= 0) {
-      const auto* s = score.ptr<float>(y - half - 1);
+      const auto* s = src.ptr<float>(y - half - 1);
       for (int x = 0; x < w; ++x) cs[x] -= s[x];
+      --rows_in;
     }
-    auto* out = change.ptr<std::uint8_t>(y);
+    auto* out = dst.ptr<float>(y);
     float run = 0.0f;
-    for (int x = 0; x < std::min(half, w); ++x) run += cs[x];
+    int cols_in = 0;
+    for (int x = 0; x < std::min(half, w); ++x, ++cols_in) run += cs[x];
     for (int x = 0; x < w; ++x) {
-      if (x + half < w) run += cs[x + half];
-      if (x - half - 1 >= 0) run -= cs[x - half - 1];
-      out[x] = run > area ? 255 : 0;
+      if (x + half < w) {
+        run += cs[x + half];
+        ++cols_in;
+      }
+      if (x - half - 1 >= 0) {
+        run -= cs[x - half - 1];
+        --cols_in;
+      }
+      out[x] = run / static_cast<float>(rows_in * cols_in);
     }
   }
 }
@@ -178,10 +193,16 @@ Expected<RobustStereoDetector> RobustStereoDetector::create(const RobustAnomalyP
                      std::to_string(params.chroma_threshold));
   if (params.chroma_min_sum < 0 || params.chroma_min_sum > 765)
     return makeError("chroma minimum R+G+B must be in 0..765, got " + std::to_string(params.chroma_min_sum));
+  if (!(params.shade_threshold >= 0.0 && params.shade_threshold <= 10.0))
+    return makeError("shade threshold must be in [0, 10] (0 = off), got " +
+                     std::to_string(params.shade_threshold));
+  if (!(params.shade_mean_floor >= 1.0 && params.shade_mean_floor <= 255.0))
+    return makeError("shade mean floor must be in [1, 255], got " + std::to_string(params.shade_mean_floor));
   for (const auto& [what, size] : {std::pair<const char*, int>{"score window", params.score_window},
-                                   {"opening size", params.opening_size}})
-    if (size < 1 || size > 31 || size % 2 == 0)
-      return makeError(std::string(what) + " must be odd, 1..31, got " + std::to_string(size));
+                                   {"opening size", params.opening_size},
+                                   {"shade window", params.shade_window}})
+    if (size < 1 || size > 127 || size % 2 == 0)
+      return makeError(std::string(what) + " must be odd, 1..127, got " + std::to_string(size));
   if (params.min_blob_area < 0)
     return makeError("minimum blob area must be >= 0, got " + std::to_string(params.min_blob_area));
   // Validate the DP costs at the largest range this detector may be given.
@@ -212,27 +233,50 @@ void RobustStereoDetector::prepare(const cv::Mat& live, const cv::Mat& reference
     blob_pixels_.reserve(live.total());
   }
   pair_score_.create(live.size(), CV_32FC1);
+  if (params_.shade_threshold <= 0.0) {
+    // Read by scorePairs only when the shade term is on; sized for its row pointers.
+    shade_live_.create(live.size(), CV_32FC1);
+    shade_ref_.create(live.size(), CV_32FC1);
+  }
   change_.create(live.size(), CV_8UC1);
-  normalise(live, z_live_, z8_live_);
+  normalise(live, z_live_, z8_live_, shade_live_);
 }
 
-void RobustStereoDetector::normalise(const cv::Mat& image, cv::Mat& z, cv::Mat& z8) {
+void RobustStereoDetector::normalise(const cv::Mat& image, cv::Mat& z, cv::Mat& z8, cv::Mat& shade) {
   toGrey(image, grey_);
   normaliser_->apply(grey_, z);
   z.convertTo(z8, CV_8U, params_.z_scale, 128.0);
+  if (params_.shade_threshold <= 0.0) return;
+  // Shade: grey over its mean in a wide window. A gain that is smooth over
+  // the window (a dimmed room, a lamp's soft-edged pool) cancels; an object
+  // darker or brighter than what it covers does not, even where both are
+  // untextured and the normalised image is flat.
+  grey_.convertTo(grey_f_, CV_32F);
+  boxMean(grey_f_, params_.shade_window, column_sum_, mean_f_);
+  shade.create(image.size(), CV_32FC1);
+  const float floor = static_cast<float>(params_.shade_mean_floor);
+  for (int y = 0; y < image.rows; ++y) {
+    const auto* g = grey_f_.ptr<float>(y);
+    const auto* m = mean_f_.ptr<float>(y);
+    auto* out = shade.ptr<float>(y);
+    for (int x = 0; x < image.cols; ++x) out[x] = g[x] / std::max(m[x], floor);
+  }
 }
 
 void RobustStereoDetector::changeAgainst(const cv::Mat& live, const cv::Mat& reference, cv::Mat& change) {
-  normalise(reference, z_ref_, z8_ref_);
+  normalise(reference, z_ref_, z8_ref_, shade_ref_);
   // Reference as the left image (docs/algorithms.md §6): d per reference
   // pixel, its partner at x - d in the live image.
   stereo_.compute(z8_ref_, z8_live_, disparity_, occluded_);
   if (live.channels() == 3)
-    scorePairs<3>(reference, live, z_ref_, z_live_, disparity_, occluded_, params_, pair_score_);
+    scorePairs<3>(reference, live, z_ref_, z_live_, shade_ref_, shade_live_, disparity_, occluded_, params_,
+                  pair_score_);
   else
-    scorePairs<1>(reference, live, z_ref_, z_live_, disparity_, occluded_, params_, pair_score_);
+    scorePairs<1>(reference, live, z_ref_, z_live_, shade_ref_, shade_live_, disparity_, occluded_, params_,
+                  pair_score_);
+  boxMean(pair_score_, params_.score_window, column_sum_, score_);
   change.create(live.size(), CV_8UC1);
-  boxMeanAboveOne(pair_score_, params_.score_window, column_sum_, change);
+  cv::compare(score_, 1.0, change, cv::CMP_GT);
 }
 
 void RobustStereoDetector::clean(cv::Mat& mask) {

@@ -56,19 +56,26 @@ struct RobustAnomalyParams {
       .min_disparity = 0, .max_disparity = 0, .occlusion_cost = 60, .truncation = 60, .presmooth_sigma = 0.5};
   // Structure change: |z_ref - z_live| of a matched pair at which the score
   // reaches 1.
-  double structure_threshold = 0.9;
+  double structure_threshold = 1.5;
   // Colour change: L1 distance of the rg chromaticities (r = R / (R+G+B),
   // g = G / (R+G+B), in 0..2) at which the score reaches 1; 0 = no colour
   // term. Only pixels whose R+G+B is at least chroma_min_sum in both images
   // count: chromaticity of dark pixels is noise.
-  double chroma_threshold = 0.12;
-  int chroma_min_sum = 60;
+  double chroma_threshold = 0.16;
+  int chroma_min_sum = 150;
+  // Shade change: |shade_ref - shade_live| at which the score reaches 1,
+  // shade = grey / (its mean over shade_window x shade_window, at least
+  // shade_mean_floor); 0 = no shade term. The window is wide so that a lamp's
+  // soft edge is smooth across it.
+  double shade_threshold = 0.0;
+  int shade_window = 41;
+  double shade_mean_floor = 16.0;
   // Side of the square window the score is averaged over (odd, 1 = none).
   int score_window = 5;
   // Opening of the change mask (odd, 1 = none), then blobs (8-connected)
   // with fewer pixels than min_blob_area are dropped (0 = keep all).
   int opening_size = 5;
-  int min_blob_area = 150;
+  int min_blob_area = 250;
 };
 
 class RobustStereoDetector final : public AnomalyDetector {
@@ -106,6 +113,10 @@ class RobustStereoDetector final : public AnomalyDetector {
   cv::Mat z_ref_;
   cv::Mat z8_live_;
   cv::Mat z8_ref_;
+  cv::Mat shade_live_;
+  cv::Mat shade_ref_;
+  cv::Mat grey_f_;
+  cv::Mat mean_f_;
   cv::Mat disparity_;
   cv::Mat occluded_;
   cv::Mat pair_score_;
@@ -120,7 +131,7 @@ class RobustStereoDetector final : public AnomalyDetector {
 
   RobustStereoDetector(const RobustAnomalyParams& params, DpStereo stereo);
   void prepare(const cv::Mat& live, const cv::Mat& reference);
-  void normalise(const cv::Mat& image, cv::Mat& z, cv::Mat& z8);
+  void normalise(const cv::Mat& image, cv::Mat& z, cv::Mat& z8, cv::Mat& shade);
   // The change mask of live against one reference (before cleaning).
   void changeAgainst(const cv::Mat& live, const cv::Mat& reference, cv::Mat& change);
   void clean(cv::Mat& mask);
