@@ -69,7 +69,9 @@ Expected<std::vector<DatasetPair>> listDataset(const fs::path& dir) {
     for (const auto& [sub, set] : {std::pair<const char*, const std::set<std::string>*>{"ref", &refs},
                                    {"live", &lives}, {"truth", &truths}})
       if (set->count(id) == 0) return makeError("missing " + (dir / sub / (id + ".png")).string());
-    DatasetPair p{id, "all", dir / "ref" / (id + ".png"), dir / "live" / (id + ".png"), dir / "truth" / (id + ".png")};
+    DatasetPair p{id, "all", dir / "ref" / (id + ".png"), dir / "live" / (id + ".png"), dir / "truth" / (id + ".png"),
+                  {}};
+    if (fs::is_regular_file(dir / "ref2" / (id + ".png"), ec)) p.ref2 = dir / "ref2" / (id + ".png");
     if (meta.contains("images") && meta["images"].contains(id) && meta["images"][id].contains("environment"))
       p.environment = meta["images"][id]["environment"].get<std::string>();
     pairs.push_back(std::move(p));
@@ -116,8 +118,19 @@ Expected<nlohmann::json> evaluateDataset(const fs::path& dir, const std::string&
     if (!truth) return makeError(truth.error().message);
     if (ref->size() != live->size()) return makeError(p.live.string() + " is " + sizeText(*live) + ", its reference " + sizeText(*ref));
     if (truth->size() != live->size()) return makeError(p.truth.string() + " is " + sizeText(*truth) + ", the images " + sizeText(*live));
+    cv::Mat ref2;
+    if (!p.ref2.empty()) {
+      auto r2 = readImage(p.ref2, cv::IMREAD_COLOR);
+      if (!r2) return makeError(r2.error().message);
+      if (r2->size() != live->size())
+        return makeError(p.ref2.string() + " is " + sizeText(*r2) + ", the images " + sizeText(*live));
+      ref2 = std::move(*r2);
+    }
     const auto t0 = std::chrono::steady_clock::now();
-    (*detector)->detect(*live, *ref, mask);
+    if (ref2.empty())
+      (*detector)->detect(*live, *ref, mask);
+    else
+      (*detector)->detectBracketed(*live, *ref, ref2, mask);
     const double ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
     const PixelErrors e = countErrors(mask, *truth);
     nlohmann::json img{{"id", p.id}, {"environment", p.environment}, {"truth_pixels", e.truth_pixels},

@@ -34,8 +34,8 @@ TEST(CountErrors, NormalAnomalousAndIgnored) {
 class EvalDataset : public ::testing::Test {
  protected:
   void SetUp() override {
-    dir_ = vigil::test::scratchDir("anomaly_eval_" +
-                                   std::string(::testing::UnitTest::GetInstance()->current_test_info()->name()));
+    dir_ = vigil::test::scratchDir(
+        "anomaly_eval_" + std::string(::testing::UnitTest::GetInstance()->current_test_info()->name()));
     for (const char* sub : {"ref", "live", "truth"}) fs::create_directories(dir_ / sub);
     cv::Mat ref(32, 64, CV_8UC3, cv::Scalar(100, 100, 100));
     // 0001: a bright 8x8 block (64 truth pixels); diff finds it exactly.
@@ -55,7 +55,8 @@ class EvalDataset : public ::testing::Test {
     live(cv::Rect(50, 20, 4, 4)).setTo(cv::Scalar(250, 250, 250));
     truth.setTo(0);
     write("0003", ref, live, truth);
-    std::ofstream(dir_ / "meta.json") << R"({"images": {"0001": {"environment": "lab"}, "0002": {"environment": "lab"},
+    std::ofstream(dir_ / "meta.json")
+        << R"({"images": {"0001": {"environment": "lab"}, "0002": {"environment": "lab"},
                                              "0003": {"environment": "office"}}})";
   }
   void write(const std::string& id, const cv::Mat& ref, const cv::Mat& live, const cv::Mat& truth) {
@@ -101,6 +102,41 @@ TEST_F(EvalDataset, MissingOrMismatchedFilesAreNamed) {
   EXPECT_NE(r.error().message.find("0002.png"), std::string::npos) << r.error().message;
   EXPECT_FALSE(vigil::app::evaluateDataset(dir_ / "nope", "diff"));
   EXPECT_FALSE(vigil::app::evaluateDataset(dir_, "magic"));
+}
+
+// ref2/ (docs/datasets.md): the other bracketing reference. Where it shows
+// the object too, robust (which flags only what differs from both) finds
+// nothing; without ref2/ it finds the object. A ref2 of another size is named.
+TEST(EvalDatasetRef2, PairsWithRef2UseBothReferences) {
+  const fs::path dir = vigil::test::scratchDir("anomaly_eval_ref2");
+  for (const char* sub : {"ref", "live", "truth"}) fs::create_directories(dir / sub);
+  cv::Mat ref(128, 360, CV_8UC3);
+  cv::RNG rng(8);
+  rng.fill(ref, cv::RNG::UNIFORM, 0, 256);
+  cv::GaussianBlur(ref, ref, cv::Size(0, 0), 1.5);
+  cv::Mat live = ref.clone();
+  const cv::Rect box(150, 60, 50, 40);
+  live(box).setTo(cv::Scalar(30, 35, 150));
+  cv::Mat truth(ref.size(), CV_8UC1, cv::Scalar(0));
+  truth(box).setTo(255);
+  cv::imwrite((dir / "ref" / "0001.png").string(), ref);
+  cv::imwrite((dir / "live" / "0001.png").string(), live);
+  cv::imwrite((dir / "truth" / "0001.png").string(), truth);
+  auto single = vigil::app::evaluateDataset(dir, "robust");
+  ASSERT_TRUE(single) << single.error().message;
+  EXPECT_LT((*single)["images"][0]["fn_norm"].get<double>(), 0.5);
+
+  fs::create_directories(dir / "ref2");
+  cv::imwrite((dir / "ref2" / "0001.png").string(), live);
+  auto bracketed = vigil::app::evaluateDataset(dir, "robust");
+  ASSERT_TRUE(bracketed) << bracketed.error().message;
+  EXPECT_DOUBLE_EQ((*bracketed)["images"][0]["fn_norm"].get<double>(), 1.0);
+  EXPECT_EQ((*bracketed)["images"][0]["fp"], 0);
+
+  cv::imwrite((dir / "ref2" / "0001.png").string(), cv::Mat(16, 16, CV_8UC3, cv::Scalar::all(0)));
+  auto bad = vigil::app::evaluateDataset(dir, "robust");
+  ASSERT_FALSE(bad);
+  EXPECT_NE(bad.error().message.find("ref2"), std::string::npos) << bad.error().message;
 }
 
 }  // namespace

@@ -49,10 +49,10 @@ class CliDetect : public ::testing::Test {
 };
 
 TEST_F(CliDetect, EveryMethodFindsThePastedObjectAndNothingFarFromIt) {
-  for (const char* method : {"diff", "sparse", "dense"}) {
+  for (const char* method : {"diff", "sparse", "dense", "robust"}) {
     const std::string out = (dir_ / (std::string(method) + ".png")).string();
-    const auto r = runVigil("detect --ref '" + ref_ + "' --live '" + live_ + "' --method " + method + " --out '" + out +
-                                "' --overlay '" + (dir_ / "overlay.png").string() + "'",
+    const auto r = runVigil("detect --ref '" + ref_ + "' --live '" + live_ + "' --method " + method +
+                                " --out '" + out + "' --overlay '" + (dir_ / "overlay.png").string() + "'",
                             dir_);
     ASSERT_EQ(r.rc, 0) << method << ": " << r.err;
     const cv::Mat mask = cv::imread(out, cv::IMREAD_UNCHANGED);
@@ -69,13 +69,30 @@ TEST_F(CliDetect, EveryMethodFindsThePastedObjectAndNothingFarFromIt) {
 
 TEST_F(CliDetect, IdenticalImagesGiveAnEmptyMask) {
   const std::string out = (dir_ / "mask.png").string();
-  for (const char* method : {"diff", "sparse", "dense"}) {
-    ASSERT_EQ(runVigil("detect --ref '" + ref_ + "' --live '" + ref_ + "' --method " + method + " --out '" + out + "'",
+  for (const char* method : {"diff", "sparse", "dense", "robust"}) {
+    ASSERT_EQ(runVigil("detect --ref '" + ref_ + "' --live '" + ref_ + "' --method " + method + " --out '" +
+                           out + "'",
                        dir_)
                   .rc,
               0);
     EXPECT_EQ(cv::countNonZero(cv::imread(out, cv::IMREAD_GRAYSCALE)), 0) << method;
   }
+}
+
+// With --ref2 showing the object too (it was there at the other bracketing
+// reference), robust flags nothing; without it, the object.
+TEST_F(CliDetect, Ref2SuppressesWhatTheOtherReferenceAlsoShows) {
+  const std::string out = (dir_ / "mask.png").string();
+  const std::string base =
+      "detect --ref '" + ref_ + "' --live '" + live_ + "' --method robust --out '" + out + "'";
+  ASSERT_EQ(runVigil(base, dir_).rc, 0);
+  EXPECT_GT(cv::countNonZero(cv::imread(out, cv::IMREAD_GRAYSCALE)(box_)), box_.area() / 2);
+  const auto r = runVigil(base + " --ref2 '" + live_ + "'", dir_);
+  ASSERT_EQ(r.rc, 0) << r.err;
+  EXPECT_EQ(cv::countNonZero(cv::imread(out, cv::IMREAD_GRAYSCALE)), 0);
+  cv::imwrite((dir_ / "small.png").string(), cv::Mat(16, 16, CV_8UC3, cv::Scalar::all(0)));
+  expectBadInput(runVigil(base + " --ref2 '" + (dir_ / "small.png").string() + "'", dir_), "--ref2");
+  expectBadInput(runVigil(base + " --ref2 '" + (dir_ / "none.png").string() + "'", dir_), "--ref2");
 }
 
 TEST_F(CliDetect, BadInputExitsTwoWithOneLine) {

@@ -1,14 +1,17 @@
 // vigil detect: anomaly detection on one (reference, live) pair (paper §4).
 //
-//   vigil detect --ref R --live L --method diff|sparse|dense [--max-disparity D]
-//                --out MASK.png [--overlay OUT.png]
+//   vigil detect --ref R --live L --method diff|sparse|dense|robust [--ref2 R2]
+//                [--max-disparity D] --out MASK.png [--overlay OUT.png]
 //
 // MASK: 0 / 255, the live image's size. D bounds the horizontal
 // correspondence search of the methods that have one (default: the
-// method's own, from its parameters).
+// method's own, from its parameters). R2: the other reference that brackets
+// the robot's position, aligned as R; methods that use it (robust) flag only
+// what differs from both.
 #include <iostream>
 #include <memory>
 #include <string>
+#include <utility>
 
 #include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
@@ -27,6 +30,7 @@ constexpr const char* kName = "detect";
 struct DetectOptions {
   std::string ref_path;
   std::string live_path;
+  std::string ref2_path;
   std::string method;
   std::string out_path;
   std::string overlay_path;
@@ -48,8 +52,20 @@ int runDetect(const DetectOptions& opt) {
   const cv::Mat& ref = pair->first;
   const cv::Mat& live = pair->second;
   if (opt.out_path.empty()) return badInput(kName, "--out is required");
+  cv::Mat ref2;
+  if (!opt.ref2_path.empty()) {
+    auto r2 = readImage(opt.ref2_path, cv::IMREAD_COLOR);
+    if (!r2) return badInput(kName, "--ref2: " + r2.error().message);
+    if (r2->size() != live.size())
+      return badInput(
+          kName, "--ref2 " + opt.ref2_path + " is " + sizeText(*r2) + ", the live image " + sizeText(live));
+    ref2 = std::move(*r2);
+  }
   cv::Mat mask;
-  (*detector)->detect(live, ref, mask);
+  if (ref2.empty())
+    (*detector)->detect(live, ref, mask);
+  else
+    (*detector)->detectBracketed(live, ref, ref2, mask);
   if (auto w = writeImage(opt.out_path, mask); !w) return badInput(kName, w.error().message);
   if (!opt.overlay_path.empty()) {
     // The live image with the anomalous pixels tinted red, the reference below.
@@ -72,7 +88,8 @@ Command addDetectCommand(CLI::App& app) {
   auto* sub = app.add_subcommand(kName, "Anomaly mask of a live panorama against its reference");
   sub->add_option("--ref", opt->ref_path, "Reference image")->required();
   sub->add_option("--live", opt->live_path, "Live image, same size")->required();
-  sub->add_option("--method", opt->method, "diff | sparse | dense")->required();
+  sub->add_option("--method", opt->method, "diff | sparse | dense | robust")->required();
+  sub->add_option("--ref2", opt->ref2_path, "The other bracketing reference, same size (robust uses it)");
   opt->max_disparity_opt = sub->add_option("--max-disparity", opt->max_disparity,
                                            "Horizontal search bound, pixels (default: the method's)");
   sub->add_option("--out", opt->out_path, "Mask PNG (0 / 255)")->required();

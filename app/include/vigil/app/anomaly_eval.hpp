@@ -21,11 +21,14 @@ struct DatasetPair {
   std::string id;  // the file stem
   std::string environment;
   std::filesystem::path ref, live, truth;
+  // ref2/<id>.png when the dataset has it: the other reference that
+  // brackets the robot's position (docs/datasets.md); empty otherwise.
+  std::filesystem::path ref2;
 };
 
 // Pairs joined by stem; a missing or differently sized file is an error that
 // names it. Environment from meta.json ("images": {id: {"environment": ..}})
-// when present, else "all".
+// when present, else "all". ref2/ is optional, and so is each file in it.
 Expected<std::vector<DatasetPair>> listDataset(const std::filesystem::path& dir);
 
 struct PixelErrors {
@@ -37,13 +40,14 @@ struct PixelErrors {
 // value: > 128 anomalous, < 128 normal).
 PixelErrors countErrors(const cv::Mat& mask, const cv::Mat& truth);
 
-// Runs the method on every pair; the JSON of docs/datasets.md "Evaluation
-// result".
+// Runs the method on every pair (detectBracketed where the pair has a
+// ref2); the JSON of docs/datasets.md "Evaluation result".
 Expected<nlohmann::json> evaluateDataset(const std::filesystem::path& dir, const std::string& method,
                                          const dsp::AnomalyDetectorParams& params = {});
 
 // The paper's Fig. 10: per environment, bars of mean FP and FN (normalised)
 // per method with the spread (standard deviation) as whiskers.
-Expected<void> writeEvaluationPlot(const std::filesystem::path& png, const std::vector<nlohmann::json>& results);
+Expected<void> writeEvaluationPlot(const std::filesystem::path& png,
+                                   const std::vector<nlohmann::json>& results);
 
 }  // namespace vigil::app
