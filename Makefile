@@ -2,7 +2,7 @@
 #   make demo   install what is missing, build, run the main job
 #   make test   install what is missing, build, run all tests
 #   make bench  run the benchmarks, JSON into build/bench/
-.PHONY: all deps demo test test-dev test-release bench sim-eval release dev format tidy clean
+.PHONY: all deps demo test test-dev test-release bench sim-eval anomaly-eval release dev format tidy clean
 
 JOBS ?= $(shell nproc)
 CTEST_ARGS ?= --output-on-failure -j$(JOBS)
@@ -54,6 +54,12 @@ bench: release
 # this machine). Markdown in build/sim-eval/sim-eval.md.
 sim-eval: release
 	build/release/app/vigil sim-eval --out build/sim-eval --seeds 10
+
+# The anomaly evaluation (paper Fig. 10) on datasets exported from the three
+# worlds: every method, normal lighting and the lighting changes (~30 min).
+# Markdown in build/anomaly-eval/anomaly-eval.md, the chart in fig10.png.
+anomaly-eval: release
+	build/release/app/vigil anomaly-eval --out build/anomaly-eval --seeds 3
 
 format:
 	git ls-files '*.cpp' '*.hpp' | xargs clang-format -i

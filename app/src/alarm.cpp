@@ -29,12 +29,15 @@ void AlarmLogic::newPass() {
   following_.reset();
 }
 
-std::optional<std::size_t> AlarmLogic::findNear(double route_m, double azimuth_deg) const {
+std::optional<std::size_t> AlarmLogic::findNear(double route_m, double azimuth_deg,
+                                                std::int64_t stamp_ns) const {
   std::optional<std::size_t> best;
   double best_az = params_.same_object_azimuth_deg;
   for (std::size_t i = 0; i < count_; ++i) {
     const Remembered& o = objects_[i];
-    if (std::abs(o.route_m - route_m) > params_.same_object_route_m) continue;
+    const bool near_on_route = std::abs(o.route_m - route_m) <= params_.same_object_route_m;
+    const bool seen_lately = static_cast<double>(stamp_ns - o.stamp_ns) / 1e9 <= params_.same_object_gap_s;
+    if (!near_on_route && !seen_lately) continue;
     const double az = std::abs(azimuthDifferenceDeg(o.azimuth_deg, azimuth_deg));
     if (az <= best_az) {
       best_az = az;
@@ -54,14 +57,14 @@ std::optional<AlarmEvent> AlarmLogic::update(const TrackObservation& obs) {
   if (following_) {
     Remembered& o = objects_[*following_];
     if (std::abs(azimuthDifferenceDeg(azimuth, o.azimuth_deg)) <= params_.max_step_deg) {
-      o = {obs.route_distance_m, azimuth};  // the same object, followed
+      o = {obs.route_distance_m, azimuth, obs.stamp_ns};  // the same object, followed
       return std::nullopt;
     }
     following_.reset();  // the filter jumped to another blob: judge it afresh
   }
-  if (auto near = findNear(obs.route_distance_m, azimuth)) {
+  if (auto near = findNear(obs.route_distance_m, azimuth, obs.stamp_ns)) {
     following_ = near;
-    objects_[*near] = {obs.route_distance_m, azimuth};
+    objects_[*near] = {obs.route_distance_m, azimuth, obs.stamp_ns};
     return std::nullopt;
   }
   // A new object: remember it (overwriting the oldest when full) and alarm.
@@ -72,7 +75,7 @@ std::optional<AlarmEvent> AlarmLogic::update(const TrackObservation& obs) {
     slot = oldest_;
     oldest_ = (oldest_ + 1) % kMaxObjects;
   }
-  objects_[slot] = {obs.route_distance_m, azimuth};
+  objects_[slot] = {obs.route_distance_m, azimuth, obs.stamp_ns};
   following_ = slot;
   AlarmEvent e;
   e.id = next_id_++;

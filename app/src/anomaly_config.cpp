@@ -55,6 +55,37 @@ void readDense(Reader& rd, const toml::table& t, dsp::DenseAnomalyParams& p) {
   p.stereo.presmooth_sigma = rd.number(t, "dense", "presmooth_sigma", p.stereo.presmooth_sigma);
 }
 
+void readRobust(Reader& rd, const toml::table& t, dsp::RobustAnomalyParams& p) {
+  rd.checkKeys(t, "robust",
+               {"max_disparity",         "normalise_window", "normalise_sigma_floor", "z_scale",
+                "occlusion_cost",        "truncation",       "presmooth_sigma",       "structure_threshold",
+                "chroma_threshold",      "chroma_min_sum",   "brightness_threshold",  "colour_threshold",
+                "min_evidence_fraction", "gain_cell",        "gain_median_cells",     "gain_support_cells",
+                "gain_support_log",      "score_window",     "opening_size",          "min_blob_area",
+                "ignore_bottom_rows"});
+  p.max_disparity = rd.integer(t, "robust", "max_disparity", 0, p.max_disparity);
+  p.normalise.window = rd.integer(t, "robust", "normalise_window", 1, p.normalise.window);
+  p.normalise.sigma_floor = toFloat(rd.number(t, "robust", "normalise_sigma_floor", p.normalise.sigma_floor));
+  p.z_scale = rd.number(t, "robust", "z_scale", p.z_scale);
+  p.stereo.occlusion_cost = rd.integer(t, "robust", "occlusion_cost", 0, p.stereo.occlusion_cost);
+  p.stereo.truncation = rd.integer(t, "robust", "truncation", 1, p.stereo.truncation);
+  p.stereo.presmooth_sigma = rd.number(t, "robust", "presmooth_sigma", p.stereo.presmooth_sigma);
+  p.structure_threshold = rd.number(t, "robust", "structure_threshold", p.structure_threshold);
+  p.chroma_threshold = rd.number(t, "robust", "chroma_threshold", p.chroma_threshold);
+  p.chroma_min_sum = rd.integer(t, "robust", "chroma_min_sum", 0, p.chroma_min_sum);
+  p.brightness_threshold = rd.number(t, "robust", "brightness_threshold", p.brightness_threshold);
+  p.colour_threshold = rd.number(t, "robust", "colour_threshold", p.colour_threshold);
+  p.min_evidence_fraction = rd.number(t, "robust", "min_evidence_fraction", p.min_evidence_fraction);
+  p.gain_cell = rd.integer(t, "robust", "gain_cell", 2, p.gain_cell);
+  p.gain_median_cells = rd.integer(t, "robust", "gain_median_cells", 1, p.gain_median_cells);
+  p.gain_support_cells = rd.integer(t, "robust", "gain_support_cells", 0, p.gain_support_cells);
+  p.gain_support_log = rd.number(t, "robust", "gain_support_log", p.gain_support_log);
+  p.score_window = rd.integer(t, "robust", "score_window", 1, p.score_window);
+  p.opening_size = rd.integer(t, "robust", "opening_size", 1, p.opening_size);
+  p.min_blob_area = rd.integer(t, "robust", "min_blob_area", 0, p.min_blob_area);
+  p.ignore_bottom_rows = rd.integer(t, "robust", "ignore_bottom_rows", 0, p.ignore_bottom_rows);
+}
+
 void readTracker(Reader& rd, const toml::table& t, dsp::ParticleTrackerParams& p) {
   rd.checkKeys(t, "tracker",
                {"particles", "window", "roulette_fraction", "sigma_x_px", "sigma_y_px", "seed"});
@@ -80,9 +111,11 @@ void readGate(Reader& rd, const toml::table& t, dsp::TrackGateParams& p) {
 }
 
 void readAlarm(Reader& rd, const toml::table& t, AlarmParams& p) {
-  rd.checkKeys(t, "alarm", {"same_object_azimuth_deg", "same_object_route_m", "max_step_deg"});
+  rd.checkKeys(t, "alarm",
+               {"same_object_azimuth_deg", "same_object_route_m", "same_object_gap_s", "max_step_deg"});
   p.same_object_azimuth_deg = rd.number(t, "alarm", "same_object_azimuth_deg", p.same_object_azimuth_deg);
   p.same_object_route_m = rd.number(t, "alarm", "same_object_route_m", p.same_object_route_m);
+  p.same_object_gap_s = rd.number(t, "alarm", "same_object_gap_s", p.same_object_gap_s);
   p.max_step_deg = rd.number(t, "alarm", "max_step_deg", p.max_step_deg);
 }
 
@@ -99,7 +132,7 @@ Expected<AnomalyTaskParams> parseAnomalyConfig(std::string_view toml_text, std::
   AnomalyTaskParams p;
   rd.checkKeys(root, "",
                {"method", "max_disparity", "panorama_width", "panorama_height", "diff", "sparse", "dense",
-                "tracker", "gate", "alarm"});
+                "robust", "tracker", "gate", "alarm"});
   if (root.contains("method")) p.method = rd.string(root, "", "method");
   p.detector.max_disparity_px = rd.integer(root, "", "max_disparity", 0, 0);
   p.panorama_width = rd.integer(root, "", "panorama_width", 8, p.panorama_width);
@@ -107,6 +140,7 @@ Expected<AnomalyTaskParams> parseAnomalyConfig(std::string_view toml_text, std::
   if (const auto* t = rd.table(root, "", "diff", false)) readDiff(rd, *t, p.detector.diff);
   if (const auto* t = rd.table(root, "", "sparse", false)) readSparse(rd, *t, p.detector.sparse);
   if (const auto* t = rd.table(root, "", "dense", false)) readDense(rd, *t, p.detector.dense);
+  if (const auto* t = rd.table(root, "", "robust", false)) readRobust(rd, *t, p.detector.robust);
   if (const auto* t = rd.table(root, "", "tracker", false)) readTracker(rd, *t, p.tracker);
   if (const auto* t = rd.table(root, "", "gate", false)) readGate(rd, *t, p.gate);
   if (const auto* t = rd.table(root, "", "alarm", false)) readAlarm(rd, *t, p.alarm);

@@ -352,7 +352,18 @@ Expected<SimSummary> runSimulation(const SimOptions& opt) {
       if (auto r = scoreAnomalyFrame(); !r) export_error = r.error().message;
   });
   scheduler.add({"io", 50, 50 * kNsPerMs, 0}, [&](TimeNs now) { fw.io(now); });
+  std::optional<TimeNs> alarm_since;
   scheduler.add({"telemetry", 10, control_period, 0}, [&](TimeNs now) {
+    // The operator acknowledges an alarm with the reset button.
+    if (fw.state() == MissionState::kAlarm) {
+      if (!alarm_since) alarm_since = now;
+      if (opt.operator_reset_s >= 0.0 && static_cast<double>(now - *alarm_since) / 1e9 >= opt.operator_reset_s) {
+        fw.press(MissionInput::kResetButton, now);
+        alarm_since.reset();
+      }
+    } else {
+      alarm_since.reset();
+    }
     const Pose2D truth = robot->truePose();
     if (phase == Phase::kTeach) {
       if (fw.state() == MissionState::kTeach) taught.add(truth);

@@ -1,9 +1,11 @@
 #include "vigil/dsp/anomaly_robust.hpp"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstdint>
 #include <cstdlib>
+#include <limits>
 #include <string>
 #include <utility>
 
@@ -42,36 +44,48 @@ void toGrey(const cv::Mat& image, cv::Mat& grey) {
   }
 }
 
+// ln(v + 8) for every grey level: the brightness term's log ratio. The
+// offset keeps the ratio of near-black pixels (noise) from exploding.
+const std::array<float, 256> kLogOffset = [] {
+  std::array<float, 256> t{};
+  for (std::size_t v = 0; v < t.size(); ++v) t[v] = std::log(static_cast<float>(v) + 8.0f);
+  return t;
+}();
+
 // Per matched pair (reference x, live x - d): the change score of the live
 // pixel, 0 where the live pixel has no partner (occlusions are ignored, as
 // in §4.2).
 template <int C>
 void scorePairs(const cv::Mat& reference, const cv::Mat& live, const cv::Mat& z_ref, const cv::Mat& z_live,
-                const cv::Mat& shade_ref, const cv::Mat& shade_live, const cv::Mat& disparity,
-                const cv::Mat& occluded, const RobustAnomalyParams& params, cv::Mat& pair_score) {
+                const cv::Mat& log_ratio, const cv::Mat& gain, const cv::Mat& disparity,
+                const cv::Mat& occluded, const RobustAnomalyParams& params, cv::Mat& pair_score,
+                cv::Mat& evidence) {
   const float inv_structure = static_cast<float>(1.0 / params.structure_threshold);
   const bool use_chroma = C == 3 && params.chroma_threshold > 0.0;
   const float inv_chroma = use_chroma ? static_cast<float>(1.0 / params.chroma_threshold) : 0.0f;
   const int min_sum = params.chroma_min_sum;
-  const bool use_shade = params.shade_threshold > 0.0;
-  const float inv_shade = use_shade ? static_cast<float>(1.0 / params.shade_threshold) : 0.0f;
+  const bool use_brightness = params.brightness_threshold > 0.0;
+  const float inv_brightness = use_brightness ? static_cast<float>(1.0 / params.brightness_threshold) : 0.0f;
+  const bool use_colour = params.colour_threshold > 0.0;
+  const float inv_colour = use_colour ? static_cast<float>(1.0 / params.colour_threshold) : 0.0f;
   const int w = reference.cols;
   for (int y = 0; y < reference.rows; ++y) {
     const auto* ref = reference.ptr<std::uint8_t>(y);
     const auto* liv = live.ptr<std::uint8_t>(y);
     const auto* zr = z_ref.ptr<float>(y);
     const auto* zl = z_live.ptr<float>(y);
-    const auto* hr = shade_ref.ptr<float>(y);
-    const auto* hl = shade_live.ptr<float>(y);
+    const auto* lr = log_ratio.ptr<float>(y);
+    const auto* gn = gain.ptr<float>(y);
     const auto* d = disparity.ptr<std::int16_t>(y);
     const auto* occ = occluded.ptr<std::uint8_t>(y);
     auto* out = pair_score.ptr<float>(y);
+    auto* ev = evidence.ptr<std::uint8_t>(y);
+    std::fill(ev, ev + w, std::uint8_t{0});
     std::fill(out, out + w, 0.0f);  // not Mat::setTo: it allocates a scalar buffer per call
     for (int x = 0; x < w; ++x) {
       if (occ[x] != 0) continue;
       const int xl = x - d[x];
       float s = std::abs(zr[x] - zl[xl]) * inv_structure;
-      if (use_shade) s += std::abs(hr[x] - hl[xl]) * inv_shade;
       if (use_chroma) {
         const std::uint8_t* a = ref + 3 * x;
         const std::uint8_t* b = liv + 3 * xl;
@@ -86,6 +100,27 @@ void scorePairs(const cv::Mat& reference, const cv::Mat& live, const cv::Mat& z_
             chroma += std::abs(static_cast<float>(a[c]) * ia - static_cast<float>(b[c]) * ib);
           s += chroma * inv_chroma;
         }
+      }
+      // Evidence: structure or colour changed by themselves. A lamp's pool
+      // dims a wall and keeps its texture and colour; an object replaces
+      // them, at least along its outline (clean() keeps a blob only with
+      // enough evidence in it).
+      ev[xl] = s > 1.0f ? 255 : 0;
+      if (use_brightness) s += std::abs(lr[xl] - gn[xl]) * inv_brightness;
+      if (use_colour) {
+        // The dense method's Manhattan RGB test (§4.2) after taking the
+        // lighting out: live / g ~ reference where only the light changed.
+        const float k = std::exp(-gn[xl]);
+        const std::uint8_t* a = ref + C * x;
+        const std::uint8_t* b = liv + C * xl;
+        float dist = 0.0f;
+        for (int c = 0; c < C; ++c) dist += std::abs(static_cast<float>(a[c]) - k * static_cast<float>(b[c]));
+        if constexpr (C == 1) dist *= 3.0f;
+        // With the colour test on, it alone decides the change; structure
+        // and chromaticity are then only the evidence clean() asks of a blob
+        // (measured: their partial scores added to it doubled the false
+        // positives in the lab).
+        s = dist * inv_colour;
       }
       out[xl] = s;
     }
@@ -193,14 +228,18 @@ Expected<RobustStereoDetector> RobustStereoDetector::create(const RobustAnomalyP
                      std::to_string(params.chroma_threshold));
   if (params.chroma_min_sum < 0 || params.chroma_min_sum > 765)
     return makeError("chroma minimum R+G+B must be in 0..765, got " + std::to_string(params.chroma_min_sum));
-  if (!(params.shade_threshold >= 0.0 && params.shade_threshold <= 10.0))
-    return makeError("shade threshold must be in [0, 10] (0 = off), got " +
-                     std::to_string(params.shade_threshold));
-  if (!(params.shade_mean_floor >= 1.0 && params.shade_mean_floor <= 255.0))
-    return makeError("shade mean floor must be in [1, 255], got " + std::to_string(params.shade_mean_floor));
+  if (!(params.colour_threshold >= 0.0 && params.colour_threshold <= 765.0))
+    return makeError("colour threshold must be in [0, 765] (0 = off), got " +
+                     std::to_string(params.colour_threshold));
+  if (!(params.brightness_threshold >= 0.0 && params.brightness_threshold <= 10.0))
+    return makeError("brightness threshold must be in [0, 10] (0 = off), got " +
+                     std::to_string(params.brightness_threshold));
+  if (params.gain_cell < 2 || params.gain_cell > 128)
+    return makeError("gain cell must be 2..128 pixels, got " + std::to_string(params.gain_cell));
+  if (params.gain_median_cells < 1 || params.gain_median_cells > 15 || params.gain_median_cells % 2 == 0)
+    return makeError("gain median must be odd, 1..15 cells, got " + std::to_string(params.gain_median_cells));
   for (const auto& [what, size] : {std::pair<const char*, int>{"score window", params.score_window},
-                                   {"opening size", params.opening_size},
-                                   {"shade window", params.shade_window}})
+                                   {"opening size", params.opening_size}})
     if (size < 1 || size > 127 || size % 2 == 0)
       return makeError(std::string(what) + " must be odd, 1..127, got " + std::to_string(size));
   if (params.min_blob_area < 0)
@@ -233,47 +272,141 @@ void RobustStereoDetector::prepare(const cv::Mat& live, const cv::Mat& reference
     blob_pixels_.reserve(live.total());
   }
   pair_score_.create(live.size(), CV_32FC1);
-  if (params_.shade_threshold <= 0.0) {
-    // Read by scorePairs only when the shade term is on; sized for its row pointers.
-    shade_live_.create(live.size(), CV_32FC1);
-    shade_ref_.create(live.size(), CV_32FC1);
-  }
+  evidence_.create(live.size(), CV_8UC1);
+  log_ratio_.create(live.size(), CV_32FC1);
+  gain_.create(live.size(), CV_32FC1);
+  const int cell = params_.gain_cell;
+  const auto cells =
+      static_cast<std::size_t>(((live.cols + cell - 1) / cell) * ((live.rows + cell - 1) / cell));
+  cell_values_.reserve(std::max(static_cast<std::size_t>(cell * cell), cells));
+  cell_median_.resize(cells);
+  cell_gain_.resize(cells);
+  neighbourhood_.reserve(static_cast<std::size_t>(params_.gain_median_cells * params_.gain_median_cells));
   change_.create(live.size(), CV_8UC1);
-  normalise(live, z_live_, z8_live_, shade_live_);
+  normalise(live, grey_live_, z_live_, z8_live_);
 }
 
-void RobustStereoDetector::normalise(const cv::Mat& image, cv::Mat& z, cv::Mat& z8, cv::Mat& shade) {
-  toGrey(image, grey_);
-  normaliser_->apply(grey_, z);
+void RobustStereoDetector::normalise(const cv::Mat& image, cv::Mat& grey, cv::Mat& z, cv::Mat& z8) {
+  toGrey(image, grey);
+  normaliser_->apply(grey, z);
   z.convertTo(z8, CV_8U, params_.z_scale, 128.0);
-  if (params_.shade_threshold <= 0.0) return;
-  // Shade: grey over its mean in a wide window. A gain that is smooth over
-  // the window (a dimmed room, a lamp's soft-edged pool) cancels; an object
-  // darker or brighter than what it covers does not, even where both are
-  // untextured and the normalised image is flat.
-  grey_.convertTo(grey_f_, CV_32F);
-  boxMean(grey_f_, params_.shade_window, column_sum_, mean_f_);
-  shade.create(image.size(), CV_32FC1);
-  const float floor = static_cast<float>(params_.shade_mean_floor);
-  for (int y = 0; y < image.rows; ++y) {
-    const auto* g = grey_f_.ptr<float>(y);
-    const auto* m = mean_f_.ptr<float>(y);
-    auto* out = shade.ptr<float>(y);
-    for (int x = 0; x < image.cols; ++x) out[x] = g[x] / std::max(m[x], floor);
+}
+
+// The gain field G (see RobustAnomalyParams::brightness_threshold) from the
+// log ratios of the matched pairs: cell medians, then a median over
+// neighbouring cells, then bilinear between cell centres. Allocation-free
+// (the vectors are sized in prepare()).
+void RobustStereoDetector::estimateGain() {
+  const int w = log_ratio_.cols;
+  const int h = log_ratio_.rows;
+  const int cell = params_.gain_cell;
+  const int gw = (w + cell - 1) / cell;
+  const int gh = (h + cell - 1) / cell;
+  const float kNone = std::numeric_limits<float>::quiet_NaN();
+  for (int cy = 0; cy < gh; ++cy)
+    for (int cx = 0; cx < gw; ++cx) {
+      cell_values_.clear();
+      for (int y = cy * cell; y < std::min(h, (cy + 1) * cell); ++y) {
+        const auto* l = log_ratio_.ptr<float>(y);
+        for (int x = cx * cell; x < std::min(w, (cx + 1) * cell); ++x)
+          if (!std::isnan(l[x])) cell_values_.push_back(l[x]);
+      }
+      float median = kNone;
+      if (cell_values_.size() * 4 >= static_cast<std::size_t>(cell * cell)) {  // a quarter matched at least
+        const auto mid = cell_values_.begin() + static_cast<std::ptrdiff_t>(cell_values_.size() / 2);
+        std::nth_element(cell_values_.begin(), mid, cell_values_.end());
+        median = *mid;
+      }
+      cell_median_[static_cast<std::size_t>(cy * gw + cx)] = median;
+    }
+  // The median of all cells: the fallback where a neighbourhood matched
+  // nothing (a global dimming still applies there).
+  float global = 0.0f;
+  cell_values_.clear();
+  for (const float v : cell_median_)
+    if (!std::isnan(v)) cell_values_.push_back(v);
+  if (!cell_values_.empty()) {
+    const auto mid = cell_values_.begin() + static_cast<std::ptrdiff_t>(cell_values_.size() / 2);
+    std::nth_element(cell_values_.begin(), mid, cell_values_.end());
+    global = *mid;
+  }
+  const int r = params_.gain_median_cells / 2;
+  const auto support_log = static_cast<float>(params_.gain_support_log);
+  for (int cy = 0; cy < gh; ++cy)
+    for (int cx = 0; cx < gw; ++cx) {
+      neighbourhood_.clear();
+      for (int dy = -r; dy <= r; ++dy) {
+        const int ny = cy + dy;
+        if (ny < 0 || ny >= gh) continue;
+        for (int dx = -r; dx <= r; ++dx) {
+          const int nx = ((cx + dx) % gw + gw) % gw;  // azimuth wraps
+          const float v = cell_median_[static_cast<std::size_t>(ny * gw + nx)];
+          if (!std::isnan(v)) neighbourhood_.push_back(v);
+        }
+      }
+      float g = global;  // nothing matched around: the image's overall gain
+      const float own = cell_median_[static_cast<std::size_t>(cy * gw + cx)];
+      int support = -1;  // the cell itself is in the neighbourhood
+      if (!std::isnan(own))
+        for (const float v : neighbourhood_) support += std::abs(v - own) <= support_log ? 1 : 0;
+      if (support >= params_.gain_support_cells) {
+        g = own;
+      } else if (!neighbourhood_.empty()) {
+        const auto mid = neighbourhood_.begin() + static_cast<std::ptrdiff_t>(neighbourhood_.size() / 2);
+        std::nth_element(neighbourhood_.begin(), mid, neighbourhood_.end());
+        g = *mid;
+      }
+      cell_gain_[static_cast<std::size_t>(cy * gw + cx)] = g;
+    }
+  const float inv_cell = 1.0f / static_cast<float>(cell);
+  for (int y = 0; y < h; ++y) {
+    const float fy =
+        std::clamp((static_cast<float>(y) + 0.5f) * inv_cell - 0.5f, 0.0f, static_cast<float>(gh - 1));
+    const int y0 = std::min(static_cast<int>(fy), gh - 1);
+    const int y1 = std::min(y0 + 1, gh - 1);
+    const float ty = fy - static_cast<float>(y0);
+    auto* out = gain_.ptr<float>(y);
+    for (int x = 0; x < w; ++x) {
+      float fx = (static_cast<float>(x) + 0.5f) * inv_cell - 0.5f;
+      if (fx < 0.0f) fx += static_cast<float>(gw);
+      const int x0 = std::min(static_cast<int>(fx), gw - 1);
+      const int x1 = (x0 + 1) % gw;
+      const float tx = fx - static_cast<float>(x0);
+      auto at = [&](int gx, int gy) { return cell_gain_[static_cast<std::size_t>(gy * gw + gx)]; };
+      out[x] = (1.0f - ty) * ((1.0f - tx) * at(x0, y0) + tx * at(x1, y0)) +
+               ty * ((1.0f - tx) * at(x0, y1) + tx * at(x1, y1));
+    }
   }
 }
 
 void RobustStereoDetector::changeAgainst(const cv::Mat& live, const cv::Mat& reference, cv::Mat& change) {
-  normalise(reference, z_ref_, z8_ref_, shade_ref_);
+  normalise(reference, grey_ref_, z_ref_, z8_ref_);
   // Reference as the left image (docs/algorithms.md §6): d per reference
   // pixel, its partner at x - d in the live image.
   stereo_.compute(z8_ref_, z8_live_, disparity_, occluded_);
+  if (params_.brightness_threshold > 0.0 || params_.colour_threshold > 0.0) {
+    // Log ratio of every matched pair, at the live pixel.
+    for (int y = 0; y < live.rows; ++y) {
+      const auto* gr = grey_ref_.ptr<std::uint8_t>(y);
+      const auto* gl = grey_live_.ptr<std::uint8_t>(y);
+      const auto* d = disparity_.ptr<std::int16_t>(y);
+      const auto* occ = occluded_.ptr<std::uint8_t>(y);
+      auto* lr = log_ratio_.ptr<float>(y);
+      std::fill(lr, lr + live.cols, std::numeric_limits<float>::quiet_NaN());
+      for (int x = 0; x < live.cols; ++x) {
+        if (occ[x] != 0) continue;
+        const int xl = x - d[x];
+        lr[xl] = kLogOffset[gl[xl]] - kLogOffset[gr[x]];
+      }
+    }
+    estimateGain();
+  }
   if (live.channels() == 3)
-    scorePairs<3>(reference, live, z_ref_, z_live_, shade_ref_, shade_live_, disparity_, occluded_, params_,
-                  pair_score_);
+    scorePairs<3>(reference, live, z_ref_, z_live_, log_ratio_, gain_, disparity_, occluded_, params_,
+                  pair_score_, evidence_);
   else
-    scorePairs<1>(reference, live, z_ref_, z_live_, shade_ref_, shade_live_, disparity_, occluded_, params_,
-                  pair_score_);
+    scorePairs<1>(reference, live, z_ref_, z_live_, log_ratio_, gain_, disparity_, occluded_, params_,
+                  pair_score_, evidence_);
   boxMean(pair_score_, params_.score_window, column_sum_, score_);
   change.create(live.size(), CV_8UC1);
   cv::compare(score_, 1.0, change, cv::CMP_GT);
@@ -281,6 +414,8 @@ void RobustStereoDetector::changeAgainst(const cv::Mat& live, const cv::Mat& ref
 
 void RobustStereoDetector::clean(cv::Mat& mask) {
   mask.create(change_.size(), CV_8UC1);
+  for (int y = std::max(0, change_.rows - params_.ignore_bottom_rows); y < change_.rows; ++y)
+    std::fill(change_.ptr<std::uint8_t>(y), change_.ptr<std::uint8_t>(y) + change_.cols, std::uint8_t{0});
   if (params_.opening_size > 1) {
     squareMinMax<true>(change_, params_.opening_size, morph_tmp_, opened_);
     squareMinMax<false>(opened_, params_.opening_size, morph_tmp_, mask);
@@ -320,7 +455,12 @@ void RobustStereoDetector::clean(cv::Mat& mask) {
         }
       }
     }
-    const bool keep = static_cast<int>(blob_pixels_.size()) >= params_.min_blob_area;
+    int evidence = 0;
+    for (const int p : blob_pixels_) evidence += evidence_.data[p] != 0 ? 1 : 0;
+    const auto area = static_cast<int>(blob_pixels_.size());
+    const bool keep =
+        area >= params_.min_blob_area &&
+        static_cast<double>(evidence) >= params_.min_evidence_fraction * static_cast<double>(area);
     for (const int p : blob_pixels_) m[p] = keep ? 2 : 0;
   }
   for (int i = 0; i < w * h; ++i) m[i] = m[i] == 2 ? 255 : 0;

@@ -58,9 +58,18 @@ TEST(AlarmLogic, ADifferentBearingOrPlaceIsANewObject) {
   ASSERT_TRUE(second);
   EXPECT_EQ(second->id, 2u);
   EXPECT_FALSE(logic.update(seen(0.5, 2.1, 460.0f, false)));
-  // Same bearing as the first, but 10 m further along the route.
-  EXPECT_TRUE(logic.update(seen(20.0, 12.0, 100.0f)));
+  // Same bearing as the first, but 10 m further along the route, a minute on.
+  EXPECT_TRUE(logic.update(seen(60.0, 12.0, 100.0f)));
   EXPECT_EQ(logic.alarmsRaised(), 3u);
+}
+
+TEST(AlarmLogic, AWalkerFoundAgainSoonAfterIsTheSameObject) {
+  AlarmLogic logic({}, kSpec, "dense");
+  ASSERT_TRUE(logic.update(seen(217.8, 20.2, 44.0f)));
+  EXPECT_FALSE(logic.update(seen(218.5, 20.5, 60.0f, false)));
+  // 26 s and 6 m later, 30 deg on from where it was last seen.
+  EXPECT_FALSE(logic.update(seen(244.9, 26.6, 90.0f)));
+  EXPECT_EQ(logic.alarmsRaised(), 1u);
 }
 
 TEST(AlarmLogic, AJumpWhileConfirmedIsJudgedAfresh) {
@@ -104,8 +113,8 @@ TEST(AlarmLogic, ANewPassAlarmsAgain) {
 TEST(AlarmLogic, MemoryFullForgetsTheOldest) {
   AlarmLogic logic({}, kSpec, "dense");
   for (int i = 0; i < 70; ++i) {
-    ASSERT_TRUE(logic.update(seen(i, 10.0 * i, 100.0f))) << i;
-    logic.update(seen(i + 0.5, 10.0 * i, 100.0f, false));
+    ASSERT_TRUE(logic.update(seen(60.0 * i, 10.0 * i, 100.0f))) << i;
+    logic.update(seen(60.0 * i + 0.5, 10.0 * i, 100.0f, false));
   }
   EXPECT_EQ(logic.objectsRemembered(), 64);
   EXPECT_EQ(logic.alarmsRaised(), 70u);

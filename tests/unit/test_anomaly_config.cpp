@@ -47,6 +47,26 @@ TEST(AnomalyConfig, ShippedFileEqualsTheBuiltInDefaults) {
   EXPECT_EQ(e.stereo.occlusion_cost, de.stereo.occlusion_cost);
   EXPECT_EQ(e.stereo.truncation, de.stereo.truncation);
   EXPECT_DOUBLE_EQ(e.stereo.presmooth_sigma, de.stereo.presmooth_sigma);
+  const auto &b = r->detector.robust, &db = d.detector.robust;
+  EXPECT_EQ(b.max_disparity, db.max_disparity);
+  EXPECT_EQ(b.normalise.window, db.normalise.window);
+  EXPECT_FLOAT_EQ(b.normalise.sigma_floor, db.normalise.sigma_floor);
+  EXPECT_DOUBLE_EQ(b.z_scale, db.z_scale);
+  EXPECT_EQ(b.stereo.occlusion_cost, db.stereo.occlusion_cost);
+  EXPECT_EQ(b.stereo.truncation, db.stereo.truncation);
+  EXPECT_DOUBLE_EQ(b.stereo.presmooth_sigma, db.stereo.presmooth_sigma);
+  EXPECT_DOUBLE_EQ(b.structure_threshold, db.structure_threshold);
+  EXPECT_DOUBLE_EQ(b.chroma_threshold, db.chroma_threshold);
+  EXPECT_EQ(b.chroma_min_sum, db.chroma_min_sum);
+  EXPECT_DOUBLE_EQ(b.brightness_threshold, db.brightness_threshold);
+  EXPECT_EQ(b.gain_cell, db.gain_cell);
+  EXPECT_EQ(b.gain_median_cells, db.gain_median_cells);
+  EXPECT_EQ(b.gain_support_cells, db.gain_support_cells);
+  EXPECT_DOUBLE_EQ(b.gain_support_log, db.gain_support_log);
+  EXPECT_DOUBLE_EQ(b.min_evidence_fraction, db.min_evidence_fraction);
+  EXPECT_EQ(b.score_window, db.score_window);
+  EXPECT_EQ(b.opening_size, db.opening_size);
+  EXPECT_EQ(b.min_blob_area, db.min_blob_area);
   EXPECT_EQ(r->tracker.particles, d.tracker.particles);
   EXPECT_EQ(r->tracker.window, d.tracker.window);
   EXPECT_DOUBLE_EQ(r->tracker.roulette_fraction, d.tracker.roulette_fraction);
@@ -60,12 +80,13 @@ TEST(AnomalyConfig, ShippedFileEqualsTheBuiltInDefaults) {
   EXPECT_DOUBLE_EQ(r->alarm.same_object_azimuth_deg, d.alarm.same_object_azimuth_deg);
   EXPECT_DOUBLE_EQ(r->alarm.same_object_route_m, d.alarm.same_object_route_m);
   EXPECT_DOUBLE_EQ(r->alarm.max_step_deg, d.alarm.max_step_deg);
+  EXPECT_DOUBLE_EQ(r->alarm.same_object_gap_s, d.alarm.same_object_gap_s);
 }
 
 TEST(AnomalyConfig, EmptyFileGivesTheDefaults) {
   auto r = parse("");
   ASSERT_TRUE(r) << r.error().message;
-  EXPECT_EQ(r->method, "dense");
+  EXPECT_EQ(r->method, "robust");
 }
 
 TEST(AnomalyConfig, ValuesAreRead) {

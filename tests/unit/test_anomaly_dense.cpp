@@ -17,7 +17,18 @@ namespace {
 using vigil::dsp::DenseAnomalyParams;
 using vigil::dsp::DenseStereoDetector;
 
-DenseStereoDetector makeDetector(const DenseAnomalyParams& params = {}) {
+// The mechanism tests use the parameters these synthetic and Middlebury
+// scenes were measured with; the shipped defaults (threshold 60, 7 x 7
+// opening) are tuned on the simulated datasets (docs/anomaly.md) and
+// checked by `vigil anomaly-eval`.
+DenseAnomalyParams syntheticParams() {
+  DenseAnomalyParams p;
+  p.rgb_threshold = 45;
+  p.opening_size = 5;
+  return p;
+}
+
+DenseStereoDetector makeDetector(const DenseAnomalyParams& params = syntheticParams()) {
   auto d = DenseStereoDetector::create(params);
   EXPECT_TRUE(d.hasValue()) << (d ? "" : d.error().message);
   return std::move(d).value();

@@ -17,6 +17,18 @@
 
 namespace {
 
+// The mechanism tests use the thresholds these synthetic scenes were built
+// for (low-contrast textures); the shipped defaults are tuned on the
+// simulated datasets (docs/anomaly.md) and checked by `vigil anomaly-eval`.
+constexpr vigil::dsp::DiffParams kSyntheticDiff{.threshold = 40};
+vigil::dsp::SparseLkParams syntheticSparse() {
+  vigil::dsp::SparseLkParams p;
+  p.max_disparity_px = 8.0f;
+  p.diff_threshold = 40;
+  return p;
+}
+
+
 using namespace vigil::dsp;  // NOLINT(google-build-using-namespace)
 
 constexpr int kW = 720;
@@ -66,7 +78,7 @@ int farPixels(const cv::Mat& mask, cv::Rect box, int mx, int my) {
 
 TEST(DiffDetector, IdenticalImagesGiveAnEmptyMask) {
   const cv::Mat ref = texture(kW, kH, 1);
-  DiffDetector diff;
+  DiffDetector diff(kSyntheticDiff);
   cv::Mat mask;
   diff.detect(ref, ref, mask);
   ASSERT_EQ(mask.type(), CV_8UC1);
@@ -77,7 +89,7 @@ TEST(DiffDetector, IdenticalImagesGiveAnEmptyMask) {
 TEST(DiffDetector, FlagsAPastedBoxAndNothingElse) {
   const cv::Mat ref = texture(kW, kH, 1);
   const cv::Mat live = withBox(ref, kBox, 99);
-  DiffDetector diff;
+  DiffDetector diff(kSyntheticDiff);
   cv::Mat mask;
   diff.detect(live, ref, mask);
   EXPECT_GT(fraction(mask, kBox), 0.8);
@@ -102,7 +114,7 @@ TEST(DiffDetector, ManhattanDistanceIsSummedOverChannels) {
 }
 
 TEST(DiffDetector, MismatchedInputsThrow) {
-  DiffDetector diff;
+  DiffDetector diff(kSyntheticDiff);
   cv::Mat mask;
   EXPECT_THROW(diff.detect(cv::Mat(4, 4, CV_8UC3), cv::Mat(4, 5, CV_8UC3), mask), cv::Exception);
   EXPECT_THROW(diff.detect(cv::Mat(4, 4, CV_8UC3), cv::Mat(4, 4, CV_8UC1), mask), cv::Exception);
@@ -110,7 +122,7 @@ TEST(DiffDetector, MismatchedInputsThrow) {
 
 TEST(SparseLkDetector, IdenticalImagesGiveAnEmptyMask) {
   const cv::Mat ref = texture(kW, kH, 1);
-  SparseLkDetector sparse;
+  SparseLkDetector sparse(syntheticSparse());
   cv::Mat mask;
   sparse.detect(ref, ref, mask);
   ASSERT_EQ(mask.type(), CV_8UC1);
@@ -122,7 +134,7 @@ TEST(SparseLkDetector, IdenticalImagesGiveAnEmptyMask) {
 TEST(SparseLkDetector, FlagsAPastedTexturedBoxAndNothingFarFromIt) {
   const cv::Mat ref = texture(kW, kH, 1);
   const cv::Mat live = withBox(ref, kBox, 99);
-  SparseLkDetector sparse;
+  SparseLkDetector sparse(syntheticSparse());
   cv::Mat mask;
   sparse.detect(live, ref, mask);
   const double recall = fraction(mask, kBox);
@@ -147,8 +159,8 @@ TEST(SparseLkDetector, ToleratesASmallHorizontalShiftWhereDiffFails) {
   const cv::Mat ref = texture(kW, kH, 1);
   for (const int shift : {-3, 2, 4}) {
     const cv::Mat live = roll(ref, shift);
-    DiffDetector diff;
-    SparseLkDetector sparse;
+    DiffDetector diff(kSyntheticDiff);
+    SparseLkDetector sparse(syntheticSparse());
     cv::Mat diff_mask;
     cv::Mat sparse_mask;
     diff.detect(live, ref, diff_mask);
@@ -162,7 +174,7 @@ TEST(SparseLkDetector, ToleratesASmallHorizontalShiftWhereDiffFails) {
 TEST(SparseLkDetector, FindsTheBoxUnderParallaxToo) {
   const cv::Mat ref = texture(kW, kH, 1);
   const cv::Mat live = withBox(roll(ref, 3), kBox, 99);
-  SparseLkDetector sparse;
+  SparseLkDetector sparse(syntheticSparse());
   cv::Mat mask;
   sparse.detect(live, ref, mask);
   EXPECT_GT(fraction(mask, kBox), 0.7);
@@ -175,7 +187,7 @@ TEST(SparseLkDetector, FindsTheBoxUnderParallaxToo) {
 TEST(SparseLkDetector, ShiftBeyondTheDisparityBoundIsAnomalous) {
   const cv::Mat ref = texture(kW, kH, 1);
   const cv::Mat live = roll(ref, 6);
-  SparseLkDetector sparse;
+  SparseLkDetector sparse(syntheticSparse());
   cv::Mat mask;
   sparse.detect(live, ref, mask);
   EXPECT_EQ(cv::countNonZero(mask), 0);
@@ -192,7 +204,7 @@ TEST(SparseLkDetector, AnomalyAcrossTheAzimuthSeam) {
   const cv::Mat box = texture(60, 48, 7);
   box.colRange(0, 30).copyTo(live(cv::Rect(kW - 30, 40, 30, 48)));
   box.colRange(30, 60).copyTo(live(cv::Rect(0, 40, 30, 48)));
-  SparseLkDetector sparse;
+  SparseLkDetector sparse(syntheticSparse());
   cv::Mat mask;
   sparse.detect(live, ref, mask);
   EXPECT_GT(fraction(mask, cv::Rect(kW - 30, 40, 30, 48)), 0.6);
@@ -218,7 +230,7 @@ TEST(SparseLkDetector, GreyInputWorks) {
 
 TEST(SparseLkDetector, GridScalesWithTheImageSize) {
   const cv::Mat ref = texture(360, 64, 1);
-  SparseLkDetector sparse;
+  SparseLkDetector sparse(syntheticSparse());
   cv::Mat mask;
   sparse.detect(ref, ref, mask);
   EXPECT_EQ(sparse.gridPoints().size(), 10U * 4U);
@@ -229,8 +241,8 @@ TEST(AnomalyDetectors, NoAllocationPerFrame) {
   cv::setNumThreads(1);  // as the anomaly task runs OpenCV
   const cv::Mat ref = texture(kW, kH, 1);
   const cv::Mat live = withBox(roll(ref, 2), kBox, 99);
-  DiffDetector diff;
-  SparseLkDetector sparse;
+  DiffDetector diff(kSyntheticDiff);
+  SparseLkDetector sparse(syntheticSparse());
   cv::Mat mask;
   for (int i = 0; i < 3; ++i) {
     diff.detect(live, ref, mask);

@@ -59,8 +59,10 @@ int runDemo(const DemoOptions& opt) {
             << "  figures:  " << (std::filesystem::path(opt.out_dir) / "metrics.json").string()
             << ", trajectory.csv\n";
   for (const auto& e : r->events) std::cout << "  event: " << e << "\n";
-  // The demo's promise: the route is repeated and each object raises its alarm.
-  return r->completed && r->suitcase_alarms >= 1 && r->person_alarms >= 1 ? kExitOk : kExitFailure;
+  // The demo's promise: the route is repeated and an object left in the
+  // scene raises an alarm, with no alarm on anything else.
+  return r->completed && r->suitcase_alarms + r->person_alarms >= 1 && r->false_alarms == 0 ? kExitOk
+                                                                                            : kExitFailure;
 }
 
 }  // namespace

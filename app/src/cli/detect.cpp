@@ -17,6 +17,7 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "vigil/app/anomaly_config.hpp"
 #include "vigil/app/cli.hpp"
 #include "vigil/app/image_io.hpp"
 #include "vigil/dsp/anomaly_factory.hpp"
@@ -36,10 +37,16 @@ struct DetectOptions {
   std::string overlay_path;
   int max_disparity = 0;
   CLI::Option* max_disparity_opt = nullptr;
+  std::string config_path;
 };
 
 int runDetect(const DetectOptions& opt) {
   dsp::AnomalyDetectorParams params;
+  if (!opt.config_path.empty()) {
+    auto loaded = loadAnomalyConfig(opt.config_path);
+    if (!loaded) return badInput(kName, loaded.error().message);
+    params = loaded->detector;
+  }
   if (opt.max_disparity_opt->count() > 0) {
     if (opt.max_disparity < 1 || opt.max_disparity > 128)
       return badInput(kName, "--max-disparity must be in 1..128, got " + std::to_string(opt.max_disparity));
@@ -92,6 +99,7 @@ Command addDetectCommand(CLI::App& app) {
   sub->add_option("--ref2", opt->ref2_path, "The other bracketing reference, same size (robust uses it)");
   opt->max_disparity_opt = sub->add_option("--max-disparity", opt->max_disparity,
                                            "Horizontal search bound, pixels (default: the method's)");
+  sub->add_option("--config", opt->config_path, "Anomaly detection file (thresholds; default: built in)");
   sub->add_option("--out", opt->out_path, "Mask PNG (0 / 255)")->required();
   sub->add_option("--overlay", opt->overlay_path, "Picture: live with the mask tinted, reference below");
   return {sub, [opt] { return runDetect(*opt); }};

@@ -7,6 +7,7 @@
 #include <string>
 
 #include "vigil/app/anomaly_eval.hpp"
+#include "vigil/app/anomaly_config.hpp"
 #include "vigil/app/cli.hpp"
 
 namespace vigil::app {
@@ -20,10 +21,17 @@ struct EvalCliOptions {
   std::string method;
   std::string json_path;
   std::string plot_path;
+  std::string config_path;
 };
 
 int runEvalCli(const EvalCliOptions& opt) {
-  auto result = evaluateDataset(opt.dataset, opt.method);
+  dsp::AnomalyDetectorParams params;
+  if (!opt.config_path.empty()) {
+    auto loaded = loadAnomalyConfig(opt.config_path);
+    if (!loaded) return badInput(kName, loaded.error().message);
+    params = loaded->detector;
+  }
+  auto result = evaluateDataset(opt.dataset, opt.method, params);
   if (!result) return badInput(kName, result.error().message);
   std::ofstream out(opt.json_path);
   out << result->dump(2) << "\n";
@@ -43,9 +51,10 @@ Command addEvalCommand(CLI::App& app) {
   auto opt = std::make_shared<EvalCliOptions>();
   auto* sub = app.add_subcommand(kName, "Evaluate an anomaly method on a dataset (false positives / negatives)");
   sub->add_option("--dataset", opt->dataset, "Dataset folder: ref/, live/, truth/, optional meta.json")->required();
-  sub->add_option("--method", opt->method, "diff | sparse | dense")->required();
+  sub->add_option("--method", opt->method, "diff | sparse | dense | robust")->required();
   sub->add_option("--json", opt->json_path, "Result JSON")->required();
   sub->add_option("--plot", opt->plot_path, "Bar chart PNG (paper Fig. 10)");
+  sub->add_option("--config", opt->config_path, "Anomaly detection file (thresholds; default: built in)");
   return {sub, [opt] { return runEvalCli(*opt); }};
 }
 

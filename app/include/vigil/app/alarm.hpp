@@ -25,6 +25,11 @@ namespace vigil::app {
 struct AlarmParams {
   double same_object_azimuth_deg = 30.0;
   double same_object_route_m = 3.0;
+  // ... or within same_object_azimuth_deg and seen less than this long ago,
+  // wherever the robot is now: a person walking beside the robot's path is
+  // lost behind a desk and found again metres further on (measured in the
+  // office world: 27 s and 6.4 m between two sightings of the walker).
+  double same_object_gap_s = 30.0;
   // Largest azimuth change per anomaly frame of one followed object. A
   // person 1.5 m away walking 1.5 m/s across the view moves ~4 deg per frame
   // at 15 Hz; passing a suitcase 0.7 m beside the route at 0.5 m/s, ~3 deg.
@@ -78,10 +83,11 @@ class AlarmLogic {
   struct Remembered {
     double route_m = 0.0;
     double azimuth_deg = 0.0;
+    std::int64_t stamp_ns = 0;  // last seen
   };
   static constexpr std::size_t kMaxObjects = 64;
 
-  std::optional<std::size_t> findNear(double route_m, double azimuth_deg) const;
+  std::optional<std::size_t> findNear(double route_m, double azimuth_deg, std::int64_t stamp_ns) const;
 
   AlarmParams params_;
   dsp::PanoramaSpec panorama_;

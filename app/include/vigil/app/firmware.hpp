@@ -52,7 +52,7 @@ struct SafetyParams {
 // The anomaly task (paper §4-5; docs/algorithms.md §6-7).
 struct AnomalyTaskParams {
   bool enabled = true;
-  std::string method = "dense";  // dsp::anomalyMethods()
+  std::string method = "robust";  // dsp::anomalyMethods(); robust: no false alarms in the closed-loop tests
   dsp::AnomalyDetectorParams detector;
   // The anomaly panorama: finer than the navigation one (docs/algorithms.md
   // "Coordinates": 720 x 128), same elevation range as the camera's panorama.

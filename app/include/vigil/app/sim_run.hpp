@@ -49,11 +49,14 @@ struct SimOptions {
   // The firmware's anomaly task: this method (dsp::anomalyMethods()), or
   // empty for none. Every score_every-th processed frame is scored against
   // the renderer's truth (metrics.json "anomaly", "tracking").
-  std::string anomaly_method = "dense";
+  std::string anomaly_method = "robust";
   int score_every = 2;
   // Everything else of the anomaly task (config/anomaly.toml); its method is
   // replaced by anomaly_method.
   AnomalyTaskParams anomaly_params;
+  // The simulated operator presses the reset button this long after each
+  // ALARM begins (lamps and siren off, back to PATROL); < 0: never.
+  double operator_reset_s = 3.0;
 };
 
 struct SimSummary {

@@ -26,10 +26,14 @@ struct DenseAnomalyParams {
   // 3 |dI|). Measured (tests/unit/test_anomaly_dense.cpp): Middlebury
   // parallax pairs flag 0.40 % (Tsukuba) and 0.00 % (Venus); a pasted box is
   // found at 0.95-0.97 recall. At 60 the recall fell to 0.88.
-  int rgb_threshold = 45;
+  // On the simulated datasets (docs/anomaly.md) 45 / 60 / 80 with a 5 x 5
+  // opening gave totals lab 2.14 / 1.55 / 1.22, corridor 0.48 / 0.46 /
+  // 0.48, office 1.88 / 1.49 / 1.26; 60 with a 7 x 7 opening 0.95 / 0.45 /
+  // 1.04, the best of those: the default.
+  int rgb_threshold = 60;
   // Side of the square structuring element of the opening (odd, >= 1; 1 =
   // no opening). Removes isolated mismatches along depth edges.
-  int opening_size = 5;
+  int opening_size = 7;
   // Costs of the DP, as in DpStereoParams (min/max disparity are set from
   // max_disparity above). The occlusion cost is higher than the Middlebury
   // tuning (16): with two occlusions (80) dearer than a truncated match

@@ -19,9 +19,14 @@ void manhattanDifference(const cv::Mat& live, const cv::Mat& reference, cv::Mat&
 
 struct DiffParams {
   // A pixel is anomalous when its Manhattan distance exceeds this (summed over
-  // the channels: 0..765 for colour, 0..255 for grey). 40 is about 13 grey
-  // levels per channel: above sensor noise, below any real change.
-  int threshold = 40;
+  // the channels: 0..765 for colour, 0..255 for grey). Measured on the
+  // simulated datasets (docs/anomaly.md, `vigil anomaly-eval`): every
+  // misaligned edge passes any threshold, so the total error falls as the
+  // threshold rises, at the cost of recall: 60 / 90 / 120 / 160 gave office
+  // totals 63 / 40 / 29 / 20 with false negatives 0.53 / 0.64 / 0.74 / 0.83.
+  // 120 is the last step that still finds most of the anomalous pixels in
+  // two of the three worlds.
+  int threshold = 120;
 };
 
 class DiffDetector final : public AnomalyDetector {

@@ -63,19 +63,44 @@ struct RobustAnomalyParams {
   // count: chromaticity of dark pixels is noise.
   double chroma_threshold = 0.16;
   int chroma_min_sum = 150;
-  // Shade change: |shade_ref - shade_live| at which the score reaches 1,
-  // shade = grey / (its mean over shade_window x shade_window, at least
-  // shade_mean_floor); 0 = no shade term. The window is wide so that a lamp's
-  // soft edge is smooth across it.
-  double shade_threshold = 0.0;
-  int shade_window = 41;
-  double shade_mean_floor = 16.0;
+  // Brightness change beyond the light (ours): per matched pair the log
+  // ratio L = ln((grey_live + 8) / (grey_ref + 8)), minus the gain field G
+  // that the lighting explains. G is the median of L per gain_cell x
+  // gain_cell cell, then the median over gain_median_cells x
+  // gain_median_cells cells (azimuth wraps), bilinear between cell centres:
+  // a dimmed room or a lamp's pool covers many cells and moves G, an object
+  // covering fewer than half of the neighbourhood does not, so a dark person
+  // before a light wall stays a change while the same wall dimmed does not.
+  // |L - G| at which the score reaches 1; 0 = no brightness term.
+  // A cell keeps its own median when at least gain_support_cells others of
+  // its neighbourhood lie within gain_support_log of it: a lamp's pool is
+  // wide, so a cell at its edge has support on its own side, where the plain
+  // neighbourhood median would snap it to the majority across the edge; an
+  // object smaller than that many cells has none and is left to the median.
+  double brightness_threshold = 0.0;
+  // Colour change after the light (ours): the dense method's Manhattan RGB
+  // distance of the matched pair with the live pixel divided by the gain
+  // field, e^-G; the distance at which the score reaches 1; 0 = off.
+  double colour_threshold = 0.0;
+  // A blob is kept only if at least this fraction of its pixels changed in
+  // structure or colour by themselves (without the brightness term): the
+  // pool of a lamp switched off is a dark blob with the wall's texture and
+  // colour inside; an object changes them, at least along its outline.
+  double min_evidence_fraction = 0.0;
+  int gain_cell = 16;
+  int gain_median_cells = 5;
+  int gain_support_cells = 6;
+  double gain_support_log = 0.15;
   // Side of the square window the score is averaged over (odd, 1 = none).
   int score_window = 5;
   // Opening of the change mask (odd, 1 = none), then blobs (8-connected)
   // with fewer pixels than min_blob_area are dropped (0 = keep all).
   int opening_size = 5;
   int min_blob_area = 250;
+  // Rows at the bottom of the panorama left out (0 = none): the floor right
+  // around the robot, where the parallax of a patterned floor exceeds any
+  // disparity bound and nothing the robot must report is only there.
+  int ignore_bottom_rows = 0;
 };
 
 class RobustStereoDetector final : public AnomalyDetector {
@@ -113,10 +138,14 @@ class RobustStereoDetector final : public AnomalyDetector {
   cv::Mat z_ref_;
   cv::Mat z8_live_;
   cv::Mat z8_ref_;
-  cv::Mat shade_live_;
-  cv::Mat shade_ref_;
-  cv::Mat grey_f_;
-  cv::Mat mean_f_;
+  cv::Mat grey_live_;
+  cv::Mat grey_ref_;
+  cv::Mat log_ratio_;  // CV_32FC1, live coordinates; NaN where unmatched
+  cv::Mat gain_;       // CV_32FC1, the lighting's share of log_ratio_
+  std::vector<float> cell_values_;
+  std::vector<float> cell_median_;
+  std::vector<float> cell_gain_;
+  std::vector<float> neighbourhood_;
   cv::Mat disparity_;
   cv::Mat occluded_;
   cv::Mat pair_score_;
@@ -124,6 +153,7 @@ class RobustStereoDetector final : public AnomalyDetector {
   cv::Mat change_;
   cv::Mat change_other_;
   cv::Mat opened_;
+  cv::Mat evidence_;  // CV_8UC1, live coordinates: structure or colour changed
   cv::Mat morph_tmp_;
   std::vector<float> column_sum_;
   std::vector<std::int32_t> blob_stack_;
@@ -131,7 +161,8 @@ class RobustStereoDetector final : public AnomalyDetector {
 
   RobustStereoDetector(const RobustAnomalyParams& params, DpStereo stereo);
   void prepare(const cv::Mat& live, const cv::Mat& reference);
-  void normalise(const cv::Mat& image, cv::Mat& z, cv::Mat& z8, cv::Mat& shade);
+  void normalise(const cv::Mat& image, cv::Mat& grey, cv::Mat& z, cv::Mat& z8);
+  void estimateGain();
   // The change mask of live against one reference (before cleaning).
   void changeAgainst(const cv::Mat& live, const cv::Mat& reference, cv::Mat& change);
   void clean(cv::Mat& mask);

@@ -37,15 +37,19 @@ struct SparseLkParams {
   // LK's mean absolute grey difference over the window after convergence
   // (on the test textures: 0-2 for true matches, also shifted; 15-19 for a
   // window on a pasted box, 5-7 for one that only touches it).
-  float max_disparity_px = 8.0f;
+  // 16 rather than 8 (measured, docs/anomaly.md): the robot's lateral error
+  // moves near points further, and at 8 px their correct matches were
+  // flagged (office total 24.6 -> 18.2, lab 11.2 -> 7.7).
+  float max_disparity_px = 16.0f;
   float max_vertical_px = 3.0f;
   float max_residual = 10.0f;
   // Dilation of the anomalous points: an ellipse whose semi-axes are this
   // many grid spacings (1: reaches the neighbouring grid points).
   float mask_radius = 1.0f;
   // Inside the mask a pixel is anomalous when its Manhattan RGB (or grey)
-  // difference exceeds this, as DiffParams::threshold.
-  int diff_threshold = 40;
+  // difference exceeds this, as DiffParams::threshold. 90 measured (lab
+  // total 16.6 at 60, 11.2 at 90, with false negatives 0.39 / 0.50).
+  int diff_threshold = 90;
 };
 
 class SparseLkDetector final : public AnomalyDetector {
