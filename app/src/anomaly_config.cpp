@@ -122,12 +122,9 @@ void readAlarm(Reader& rd, const toml::table& t, AlarmParams& p) {
 }  // namespace
 
 Expected<AnomalyTaskParams> parseAnomalyConfig(std::string_view toml_text, std::string_view source_name) {
-  toml::table root;
-  try {
-    root = toml::parse(toml_text, source_name);
-  } catch (const toml::parse_error& e) {
-    return makeError(location(source_name, e.source()) + ": " + std::string(e.description()));
-  }
+  auto parsed = detail::parseToml(toml_text, source_name);
+  if (!parsed) return parsed.error();
+  const toml::table& root = *parsed;
   Reader rd(source_name);
   AnomalyTaskParams p;
   rd.checkKeys(root, "",
@@ -155,11 +152,9 @@ Expected<AnomalyTaskParams> parseAnomalyConfig(std::string_view toml_text, std::
 }
 
 Expected<AnomalyTaskParams> loadAnomalyConfig(const std::filesystem::path& path) {
-  std::ifstream in(path);
-  if (!in) return makeError(path.string() + ": cannot read");
-  std::stringstream text;
-  text << in.rdbuf();
-  return parseAnomalyConfig(text.str(), path.string());
+  auto text = detail::readConfigText(path, "anomaly file");
+  if (!text) return text.error();
+  return parseAnomalyConfig(*text, path.string());
 }
 
 }  // namespace vigil::app

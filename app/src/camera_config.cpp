@@ -42,12 +42,9 @@ bool operator==(const CameraConfig& a, const CameraConfig& b) {
 }
 
 Expected<CameraConfig> parseCameraConfig(std::string_view toml_text, std::string_view source_name) {
-  toml::table root;
-  try {
-    root = toml::parse(toml_text, source_name);
-  } catch (const toml::parse_error& e) {
-    return makeError(location(source_name, e.source()) + ": " + std::string(e.description()));
-  }
+  auto parsed = detail::parseToml(toml_text, source_name);
+  if (!parsed) return parsed.error();
+  const toml::table& root = *parsed;
 
   Reader rd(source_name);
   CameraConfig cfg;
@@ -127,12 +124,9 @@ Expected<CameraConfig> parseCameraConfig(std::string_view toml_text, std::string
 }
 
 Expected<CameraConfig> loadCameraConfig(const std::filesystem::path& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) return makeError(path.string() + ": cannot open camera file");
-  std::ostringstream text;
-  text << in.rdbuf();
-  if (in.bad()) return makeError(path.string() + ": cannot read camera file");
-  return parseCameraConfig(text.str(), path.string());
+  auto text = detail::readConfigText(path, "camera file");
+  if (!text) return text.error();
+  return parseCameraConfig(*text, path.string());
 }
 
 std::string formatCameraConfig(const CameraConfig& config) {

@@ -5,9 +5,12 @@
 // errors, and later reads become no-ops. Internal to app/.
 #include <cmath>
 #include <cstdint>
+#include <filesystem>
+#include <fstream>
 #include <initializer_list>
 #include <limits>
 #include <optional>
+#include <sstream>
 #include <string>
 #include <string_view>
 #include <vector>
@@ -17,6 +20,28 @@
 #include "vigil/dsp/expected.hpp"
 
 namespace vigil::app::detail {
+
+inline std::string location(std::string_view source, const toml::source_region& region);
+
+// The whole text of a configuration file ("<path>: cannot open <what>" or
+// "... cannot read <what>").
+inline Expected<std::string> readConfigText(const std::filesystem::path& path, std::string_view what) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return makeError(path.string() + ": cannot open " + std::string(what));
+  std::ostringstream text;
+  text << in.rdbuf();
+  if (in.bad()) return makeError(path.string() + ": cannot read " + std::string(what));
+  return text.str();
+}
+
+// Parses TOML text; the error is "<source>:<line>:<column>: <what>".
+inline Expected<toml::table> parseToml(std::string_view text, std::string_view source_name) {
+  try {
+    return toml::parse(text, source_name);
+  } catch (const toml::parse_error& e) {
+    return makeError(location(source_name, e.source()) + ": " + std::string(e.description()));
+  }
+}
 
 inline std::string location(std::string_view source, const toml::source_region& region) {
   std::string out(source);

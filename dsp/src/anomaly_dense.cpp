@@ -13,19 +13,9 @@ namespace vigil::dsp {
 
 namespace {
 
-DpStereoParams stereoParams(const DenseAnomalyParams& params, int max_disparity) {
-  DpStereoParams p = params.stereo;
-  p.min_disparity = -max_disparity;
-  p.max_disparity = max_disparity;
-  return p;
-}
-
-// 16 at 360 px, 32 at 720 px (docs/algorithms.md §6).
-int defaultMaxDisparity(int width) { return std::clamp(static_cast<int>(std::lround(width / 22.5)), 1, 255); }
-
 template <int C>
-void flagMismatches(const cv::Mat& reference, const cv::Mat& live, const cv::Mat& disparity, const cv::Mat& occluded,
-                    int threshold, cv::Mat& raw) {
+void flagMismatches(const cv::Mat& reference, const cv::Mat& live, const cv::Mat& disparity,
+                    const cv::Mat& occluded, int threshold, cv::Mat& raw) {
   raw.setTo(0);
   const int w = reference.cols;
   for (int y = 0; y < reference.rows; ++y) {
@@ -50,7 +40,8 @@ void flagMismatches(const cv::Mat& reference, const cv::Mat& live, const cv::Mat
 DenseStereoDetector::DenseStereoDetector(const DenseAnomalyParams& params, DpStereo stereo)
     : params_(params),
       stereo_(std::move(stereo)),
-      kernel_(cv::getStructuringElement(cv::MORPH_RECT, cv::Size(params.opening_size, params.opening_size))) {}
+      kernel_(cv::getStructuringElement(cv::MORPH_RECT, cv::Size(params.opening_size, params.opening_size))) {
+}
 
 Expected<DenseStereoDetector> DenseStereoDetector::create(const DenseAnomalyParams& params) {
   if (params.max_disparity < 0 || params.max_disparity > 255)
@@ -61,20 +52,23 @@ Expected<DenseStereoDetector> DenseStereoDetector::create(const DenseAnomalyPara
   if (params.opening_size < 1 || params.opening_size > 31 || params.opening_size % 2 == 0)
     return makeError("opening size must be odd, 1..31, got " + std::to_string(params.opening_size));
   // Validate the DP costs at the largest range this detector may be given.
-  auto stereo = DpStereo::create(stereoParams(params, params.max_disparity > 0 ? params.max_disparity : 32));
+  auto stereo =
+      DpStereo::create(symmetricRange(params.stereo, params.max_disparity > 0 ? params.max_disparity : 32));
   if (!stereo) return stereo.error();
   return DenseStereoDetector(params, std::move(stereo).value());
 }
 
-void DenseStereoDetector::setMaxDisparity(int pixels) { params_.max_disparity = std::clamp(pixels, 1, 255); }
+void DenseStereoDetector::setMaxDisparity(int pixels) {
+  params_.max_disparity = std::clamp(pixels, 1, 255);
+}
 
 void DenseStereoDetector::detect(const cv::Mat& live, const cv::Mat& reference, cv::Mat& mask) {
   CV_Assert(live.type() == reference.type() && live.size() == reference.size());
   CV_Assert(live.type() == CV_8UC3 || live.type() == CV_8UC1);
-  const int wanted = params_.max_disparity > 0 ? params_.max_disparity : defaultMaxDisparity(live.cols);
+  const int wanted = params_.max_disparity > 0 ? params_.max_disparity : defaultAnomalyDisparity(live.cols);
   if (wanted != active_max_disparity_) {
     // Configuration change, not the per-frame path: rebuild the DP.
-    auto stereo = DpStereo::create(stereoParams(params_, wanted));
+    auto stereo = DpStereo::create(symmetricRange(params_.stereo, wanted));
     if (!stereo) CV_Error(cv::Error::StsBadArg, stereo.error().message);
     stereo_ = std::move(stereo).value();
     active_max_disparity_ = wanted;

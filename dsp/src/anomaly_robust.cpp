@@ -15,18 +15,6 @@ namespace vigil::dsp {
 
 namespace {
 
-DpStereoParams stereoParams(const RobustAnomalyParams& params, int max_disparity) {
-  DpStereoParams p = params.stereo;
-  p.min_disparity = -max_disparity;
-  p.max_disparity = max_disparity;
-  return p;
-}
-
-// 16 at 360 px, 32 at 720 px, as the dense method (docs/algorithms.md §6).
-int defaultMaxDisparity(int width) {
-  return std::clamp(static_cast<int>(std::lround(width / 22.5)), 1, 255);
-}
-
 // BT.601 luma in 8-bit fixed point; a hand loop because cv::cvtColor's
 // parallel_for_ allocates its context on every call.
 void toGrey(const cv::Mat& image, cv::Mat& grey) {
@@ -245,7 +233,8 @@ Expected<RobustStereoDetector> RobustStereoDetector::create(const RobustAnomalyP
   if (params.min_blob_area < 0)
     return makeError("minimum blob area must be >= 0, got " + std::to_string(params.min_blob_area));
   // Validate the DP costs at the largest range this detector may be given.
-  auto stereo = DpStereo::create(stereoParams(params, params.max_disparity > 0 ? params.max_disparity : 32));
+  auto stereo =
+      DpStereo::create(symmetricRange(params.stereo, params.max_disparity > 0 ? params.max_disparity : 32));
   if (!stereo) return stereo.error();
   return RobustStereoDetector(params, std::move(stereo).value());
 }
@@ -258,10 +247,10 @@ void RobustStereoDetector::prepare(const cv::Mat& live, const cv::Mat& reference
   CV_Assert(live.type() == reference.type() && live.size() == reference.size());
   CV_Assert(live.type() == CV_8UC3 || live.type() == CV_8UC1);
   CV_Assert(live.cols >= params_.normalise.window && live.rows >= 1);
-  const int wanted = params_.max_disparity > 0 ? params_.max_disparity : defaultMaxDisparity(live.cols);
+  const int wanted = params_.max_disparity > 0 ? params_.max_disparity : defaultAnomalyDisparity(live.cols);
   if (wanted != active_max_disparity_) {
     // Configuration change, not the per-frame path: rebuild the DP.
-    auto stereo = DpStereo::create(stereoParams(params_, wanted));
+    auto stereo = DpStereo::create(symmetricRange(params_.stereo, wanted));
     if (!stereo) CV_Error(cv::Error::StsBadArg, stereo.error().message);
     stereo_ = std::move(stereo).value();
     active_max_disparity_ = wanted;

@@ -9,6 +9,17 @@
 
 namespace vigil::dsp {
 
+DpStereoParams symmetricRange(const DpStereoParams& costs, int max_disparity) {
+  DpStereoParams p = costs;
+  p.min_disparity = -max_disparity;
+  p.max_disparity = max_disparity;
+  return p;
+}
+
+int defaultAnomalyDisparity(int width) {
+  return std::clamp(static_cast<int>(std::lround(width / 22.5)), 1, 255);
+}
+
 namespace {
 
 // Sixteen scanlines run through the DP side by side, one per byte lane of a
@@ -38,7 +49,9 @@ constexpr std::uint8_t kLeftOccluded = 1;   // from (i-1, j): left pixel i-1 unm
 constexpr std::uint8_t kRightOccluded = 2;  // from (i, j-1): right pixel j-1 unmatched
 constexpr std::uint8_t kStart = 3;          // border cell, free start
 
-std::size_t sz(int v) { return static_cast<std::size_t>(v); }
+std::size_t sz(int v) {
+  return static_cast<std::size_t>(v);
+}
 
 template <typename V>
 inline V load(const void* p) {
@@ -51,29 +64,50 @@ inline void store(void* p, const V& v) {
   std::memcpy(p, &v, sizeof(V));
 }
 
-inline U8v vmin(U8v a, U8v b) { return a < b ? a : b; }
-inline U8v vmax(U8v a, U8v b) { return a > b ? a : b; }
-inline I16v vmin(I16v a, I16v b) { return a < b ? a : b; }
+inline U8v vmin(U8v a, U8v b) {
+  return a < b ? a : b;
+}
+inline U8v vmax(U8v a, U8v b) {
+  return a > b ? a : b;
+}
+inline I16v vmin(I16v a, I16v b) {
+  return a < b ? a : b;
+}
 // Rows 0, 2, .. 14 and rows 1, 3, .. 15 of a byte vector, as int16.
-inline I16v evenRows(U8v v) { return std::bit_cast<I16v>(std::bit_cast<U16v>(v) & static_cast<std::uint16_t>(0xFF)); }
-inline I16v oddRows(U8v v) { return std::bit_cast<I16v>(std::bit_cast<U16v>(v) >> 8); }
+inline I16v evenRows(U8v v) {
+  return std::bit_cast<I16v>(std::bit_cast<U16v>(v) & static_cast<std::uint16_t>(0xFF));
+}
+inline I16v oddRows(U8v v) {
+  return std::bit_cast<I16v>(std::bit_cast<U16v>(v) >> 8);
+}
 // Where row `lane` sits in a cell of two int16 halves.
-constexpr int halfIndex(int lane) { return (lane & 1) * kHalf + (lane >> 1); }
+constexpr int halfIndex(int lane) {
+  return (lane & 1) * kHalf + (lane >> 1);
+}
 // max(a - b, 0) on bytes, without widening.
-inline U8v subSat(U8v a, U8v b) { return vmax(a, b) - b; }
+inline U8v subSat(U8v a, U8v b) {
+  return vmax(a, b) - b;
+}
 // Rounded mean of two bytes, without widening.
-inline U8v avgUp(U8v a, U8v b) { return static_cast<U8v>((a >> 1) + (b >> 1) + ((a | b) & 1)); }
-inline I16v splat(std::int16_t v) { return I16v{} + v; }
+inline U8v avgUp(U8v a, U8v b) {
+  return static_cast<U8v>((a >> 1) + (b >> 1) + ((a | b) & 1));
+}
+inline I16v splat(std::int16_t v) {
+  return I16v{} + v;
+}
 
 // Padding of the per-column sample arrays on each side: diagonal cells that
 // are off the image (garbage cells beyond the grid's end, i = 0 or j = 0
 // cells whose match predecessor is unreached) read here safely.
-int sampleGuard(int nk) { return nk + 4; }
+int sampleGuard(int nk) {
+  return nk + 4;
+}
 
 }  // namespace
 
 void fillOcclusionsFromBackground(cv::Mat& disparity, const cv::Mat& occluded) {
-  CV_Assert(disparity.type() == CV_16SC1 && occluded.type() == CV_8UC1 && disparity.size() == occluded.size());
+  CV_Assert(disparity.type() == CV_16SC1 && occluded.type() == CV_8UC1 &&
+            disparity.size() == occluded.size());
   const int w = disparity.cols;
   for (int y = 0; y < disparity.rows; ++y) {
     auto* d = disparity.ptr<std::int16_t>(y);
@@ -118,7 +152,8 @@ Expected<DpStereo> DpStereo::create(const DpStereoParams& params) {
   if (params.max_disparity < params.min_disparity)
     return makeError("max disparity " + std::to_string(params.max_disparity) + " is below min disparity " +
                      std::to_string(params.min_disparity));
-  if (params.max_disparity - params.min_disparity > 255 || params.max_disparity > 255 || params.min_disparity < -255)
+  if (params.max_disparity - params.min_disparity > 255 || params.max_disparity > 255 ||
+      params.min_disparity < -255)
     return makeError("disparity range must lie in [-255, 255] and span at most 256 values");
   if (params.occlusion_cost < 1 || params.occlusion_cost > 1000)
     return makeError("occlusion cost must be in 1..1000, got " + std::to_string(params.occlusion_cost));
@@ -130,16 +165,18 @@ Expected<DpStereo> DpStereo::create(const DpStereoParams& params) {
   // cheapest cell, which renormalisation resets to 0 every kRenormPeriod
   // diagonals; all of it must stay below kInf with room for unreached cells.
   const int nk = std::max(params.max_disparity, 0) - std::min(params.min_disparity, 0) + 1;
-  const long bound = static_cast<long>(nk + 2) * params.occlusion_cost +
-                     static_cast<long>(kRenormPeriod + 2) * std::max(params.truncation, params.occlusion_cost);
+  const long bound =
+      static_cast<long>(nk + 2) * params.occlusion_cost +
+      static_cast<long>(kRenormPeriod + 2) * std::max(params.truncation, params.occlusion_cost);
   if (bound >= kInf / 2)
-    return makeError("occlusion cost x disparity range too large for the 16-bit path costs (" + std::to_string(bound) +
-                     " >= " + std::to_string(kInf / 2) + ")");
+    return makeError("occlusion cost x disparity range too large for the 16-bit path costs (" +
+                     std::to_string(bound) + " >= " + std::to_string(kInf / 2) + ")");
   return DpStereo(params);
 }
 
 template <int C>
-void DpStereo::prepareGroup(const cv::Mat& image, int row0, bool with_range, std::uint8_t* out, bool reversed) {
+void DpStereo::prepareGroup(const cv::Mat& image, int row0, bool with_range, std::uint8_t* out,
+                            bool reversed) {
   // Per column: C samples and, for the left image, the C BT minima and C
   // maxima, each a vector over the group's rows. BT (1998): the sample range
   // over the half-pixel neighbourhood [x - 1/2, x + 1/2] of the linearly
@@ -167,7 +204,8 @@ void DpStereo::prepareGroup(const cv::Mat& image, int row0, bool with_range, std
         flat[i] = static_cast<std::uint8_t>((k1 * (vert[i - C] + vert[i + C]) + k0 * vert[i] + 128) >> 8);
       for (int c = 0; c < C; ++c) {
         flat[c] = static_cast<std::uint8_t>((2 * k1 * vert[C + c] + k0 * vert[c] + 128) >> 8);
-        flat[n - C + c] = static_cast<std::uint8_t>((2 * k1 * vert[n - 2 * C + c] + k0 * vert[n - C + c] + 128) >> 8);
+        flat[n - C + c] =
+            static_cast<std::uint8_t>((2 * k1 * vert[n - 2 * C + c] + k0 * vert[n - C + c] + 128) >> 8);
       }
       src = flat;
     }
@@ -297,7 +335,7 @@ void DpStereo::computeGroup(const cv::Mat& left, const cv::Mat& right, int row0,
       store(cur + p * kLanes + kHalf, I16v{});
       store(back + p * kLanes, start);
     };
-    if (t <= hi) freeStart((t - lo) >> 1);            // cell (i = t, j = 0)
+    if (t <= hi) freeStart((t - lo) >> 1);             // cell (i = t, j = 0)
     if (t <= -lo && t > 0) freeStart((-t - lo) >> 1);  // cell (i = 0, j = t)
     // End cells: (W, j) with j = t - W, and (i, W) with i = t - W; the rest of
     // the other row is the free border at the far end.

@@ -67,6 +67,8 @@ TEST(AnomalyConfig, ShippedFileEqualsTheBuiltInDefaults) {
   EXPECT_EQ(b.score_window, db.score_window);
   EXPECT_EQ(b.opening_size, db.opening_size);
   EXPECT_EQ(b.min_blob_area, db.min_blob_area);
+  EXPECT_DOUBLE_EQ(b.colour_threshold, db.colour_threshold);
+  EXPECT_EQ(b.ignore_bottom_rows, db.ignore_bottom_rows);
   EXPECT_EQ(r->tracker.particles, d.tracker.particles);
   EXPECT_EQ(r->tracker.window, d.tracker.window);
   EXPECT_DOUBLE_EQ(r->tracker.roulette_fraction, d.tracker.roulette_fraction);
@@ -114,7 +116,7 @@ TEST(AnomalyConfig, ErrorsNameTheFileLineAndKey) {
 TEST(AnomalyConfig, MissingFileIsAnError) {
   auto r = loadAnomalyConfig("/nonexistent/anomaly.toml");
   ASSERT_FALSE(r);
-  EXPECT_NE(r.error().message.find("cannot read"), std::string::npos);
+  EXPECT_NE(r.error().message.find("cannot open anomaly file"), std::string::npos);
 }
 
 }  // namespace

@@ -100,7 +100,7 @@ struct RobustAnomalyParams {
   // Rows at the bottom of the panorama left out (0 = none): the floor right
   // around the robot, where the parallax of a patterned floor exceeds any
   // disparity bound and nothing the robot must report is only there.
-  int ignore_bottom_rows = 0;
+  int ignore_bottom_rows = 16;
 };
 
 class RobustStereoDetector final : public AnomalyDetector {

@@ -37,6 +37,14 @@ struct DpStereoParams {
   double presmooth_sigma = 0.5;
 };
 
+// The symmetric range [-max_disparity, max_disparity] the anomaly methods
+// search (docs/algorithms.md §6: the robot may be left or right of the
+// taught path), with the costs of `costs`.
+DpStereoParams symmetricRange(const DpStereoParams& costs, int max_disparity);
+// The anomaly methods' default bound: width / 22.5, i.e. 16 at 360 px and 32
+// at 720 px (about 16 degrees of azimuth), clamped to 1..255.
+int defaultAnomalyDisparity(int width);
+
 // Fills each run of occluded pixels in a row with the smaller (background)
 // of the disparities on its two sides, as the Middlebury evaluation expects
 // of occlusions; a run at the row's end takes its one neighbour; a row with
@@ -62,17 +70,18 @@ class DpStereo {
  private:
   explicit DpStereo(const DpStereoParams& params);
   template <int C>
-  void computeGroup(const cv::Mat& left, const cv::Mat& right, int row0, cv::Mat& disparity, cv::Mat& occluded);
+  void computeGroup(const cv::Mat& left, const cv::Mat& right, int row0, cv::Mat& disparity,
+                    cv::Mat& occluded);
   template <int C>
   void prepareGroup(const cv::Mat& image, int row0, bool with_range, std::uint8_t* out, bool reversed);
 
   DpStereoParams params_;
-  int lo_ = 0;   // band of the grid: k = i - j in [lo_, hi_], lo_ <= 0 <= hi_
+  int lo_ = 0;  // band of the grid: k = i - j in [lo_, hi_], lo_ <= 0 <= hi_
   int hi_ = 0;
-  int nk_ = 0;   // hi_ - lo_ + 1
+  int nk_ = 0;  // hi_ - lo_ + 1
   int width_ = 0;
   int channels_ = 0;
-  int pmax_ = 0;  // cells per anti-diagonal, at most
+  int pmax_ = 0;         // cells per anti-diagonal, at most
   int smooth_side_ = 0;  // 3x3 Gaussian side weight, of 256
   // Per 16-row group (one row per vector lane): BT samples of both images,
   // three rotating anti-diagonals of path costs, and the backtrack codes.
