@@ -9,6 +9,14 @@
 
 namespace vigil::test {
 
+// Closed-loop patrols run in the optimised release tree only: a patrol is
+// ~30 s there and many minutes under AddressSanitizer in a Debug build.
+#if defined(__SANITIZE_ADDRESS__) || !defined(NDEBUG)
+inline constexpr bool kOptimisedBuild = false;
+#else
+inline constexpr bool kOptimisedBuild = true;
+#endif
+
 // The shared data folder, or nullopt when it is absent (tests then skip).
 // VIGIL_SHARED_DATA overrides the compiled-in default.
 inline std::optional<std::filesystem::path> sharedDataDir() {

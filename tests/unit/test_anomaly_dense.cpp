@@ -9,10 +9,18 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "anomaly_scenes.hpp"
 #include "test_data.hpp"
 #include "vigil/dsp/anomaly_dense.hpp"
 
 namespace {
+
+using vigil::test::loadStereoPair;
+using vigil::test::outside;
+using vigil::test::recall;
+using vigil::test::StereoPair;
+using vigil::test::texture;
+using vigil::test::withBox;
 
 using vigil::dsp::DenseAnomalyParams;
 using vigil::dsp::DenseStereoDetector;
@@ -32,37 +40,6 @@ DenseStereoDetector makeDetector(const DenseAnomalyParams& params = syntheticPar
   auto d = DenseStereoDetector::create(params);
   EXPECT_TRUE(d.hasValue()) << (d ? "" : d.error().message);
   return std::move(d).value();
-}
-
-cv::Mat texture(cv::Size size, unsigned seed, double sigma) {
-  cv::Mat noise(size, CV_8UC3);
-  cv::RNG rng(seed);
-  rng.fill(noise, cv::RNG::UNIFORM, 0, 256);
-  cv::Mat smooth;
-  cv::GaussianBlur(noise, smooth, cv::Size(0, 0), sigma);
-  cv::normalize(smooth, smooth, 0, 255, cv::NORM_MINMAX);
-  return smooth;
-}
-
-// A textured box that was not in the reference: a reddish object (a
-// suitcase, say) with its own texture at half the scene's contrast.
-cv::Mat withBox(const cv::Mat& image, cv::Rect box, unsigned seed) {
-  cv::Mat out = image.clone();
-  cv::Mat object;
-  texture(box.size(), seed, 1.0).convertTo(object, CV_8UC3, 0.5);
-  object += cv::Scalar(30, 40, 120);
-  object.copyTo(out(box));
-  return out;
-}
-
-double recall(const cv::Mat& mask, cv::Rect box) {
-  return static_cast<double>(cv::countNonZero(mask(box))) / box.area();
-}
-
-int outside(const cv::Mat& mask, cv::Rect box) {
-  cv::Mat m = mask.clone();
-  m(box).setTo(0);
-  return cv::countNonZero(m);
 }
 
 TEST(DenseAnomaly, IdenticalImagesGiveAnEmptyMask) {
@@ -91,7 +68,8 @@ TEST(DenseAnomaly, ShiftedPanoramaIsNotAnomalousButAPastedBoxIs) {
 
   const cv::Rect box(300, 40, 60, 48);
   detector.detect(withBox(live, box, 77), reference, mask);
-  std::printf("synthetic box: recall %.3f, %d pixels flagged outside\n", recall(mask, box), outside(mask, box));
+  std::printf("synthetic box: recall %.3f, %d pixels flagged outside\n", recall(mask, box),
+              outside(mask, box));
   EXPECT_GE(recall(mask, box), 0.9);
   EXPECT_LE(outside(mask, box), box.area() / 10);
 }
@@ -121,43 +99,32 @@ TEST(DenseAnomaly, RejectsBadParameters) {
   EXPECT_FALSE(DenseStereoDetector::create(p).hasValue());
 }
 
-struct Pair {
-  cv::Mat left;
-  cv::Mat right;
-  cv::Mat nonocc;
-};
-
-Pair loadPair(const std::filesystem::path& dir) {
-  Pair p{cv::imread((dir / "imL.png").string(), cv::IMREAD_COLOR), cv::imread((dir / "imR.png").string(), cv::IMREAD_COLOR),
-         cv::imread((dir / "nonocc.png").string(), cv::IMREAD_GRAYSCALE)};
-  EXPECT_FALSE(p.left.empty() || p.right.empty() || p.nonocc.empty()) << dir;
-  return p;
-}
-
 // Requirement: a pure horizontal parallax pair (Middlebury left as the
 // reference, right as live) flags at most 1 % as many pixels as are
 // non-occluded.
 TEST(DenseAnomaly, MiddleburyParallaxPairFlagsAtMostOnePercent) {
   VIGIL_REQUIRE_SHARED_DATA(data, "middlebury-v2");
   for (const char* scene : {"tsukuba", "venus"}) {
-    const Pair p = loadPair(data / scene);
+    const StereoPair p = loadStereoPair(data / scene);
     DenseStereoDetector detector = makeDetector();
     cv::Mat mask;
     detector.detect(p.right, p.left, mask);
     const double flagged = 100.0 * cv::countNonZero(mask) / cv::countNonZero(p.nonocc == 255);
-    std::printf("%s parallax pair: %.2f %% flagged (D = %d)\n", scene, flagged, detector.effectiveMaxDisparity());
+    std::printf("%s parallax pair: %.2f %% flagged (D = %d)\n", scene, flagged,
+                detector.effectiveMaxDisparity());
     EXPECT_LE(flagged, 1.0) << scene;
   }
 }
 
 TEST(DenseAnomaly, MiddleburyPastedBoxIsFound) {
   VIGIL_REQUIRE_SHARED_DATA(data, "middlebury-v2");
-  const Pair p = loadPair(data / "tsukuba");
+  const StereoPair p = loadStereoPair(data / "tsukuba");
   DenseStereoDetector detector = makeDetector();
   const cv::Rect box(150, 120, 60, 40);
   cv::Mat mask;
   detector.detect(withBox(p.right, box, 5), p.left, mask);
-  std::printf("tsukuba pasted box: recall %.3f, %d pixels flagged outside\n", recall(mask, box), outside(mask, box));
+  std::printf("tsukuba pasted box: recall %.3f, %d pixels flagged outside\n", recall(mask, box),
+              outside(mask, box));
   EXPECT_GE(recall(mask, box), 0.9);
 }
 

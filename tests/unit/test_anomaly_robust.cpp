@@ -13,12 +13,20 @@
 #include <opencv2/imgproc.hpp>
 
 #include "allocation_counter.hpp"
+#include "anomaly_scenes.hpp"
 #include "test_data.hpp"
 #include "vigil/dsp/anomaly_dense.hpp"
 #include "vigil/dsp/anomaly_factory.hpp"
 #include "vigil/dsp/anomaly_robust.hpp"
 
 namespace {
+
+using vigil::test::loadStereoPair;
+using vigil::test::outside;
+using vigil::test::recall;
+using vigil::test::StereoPair;
+using vigil::test::texture;
+using vigil::test::withBox;
 
 using vigil::dsp::DenseStereoDetector;
 using vigil::dsp::RobustAnomalyParams;
@@ -37,27 +45,6 @@ DenseStereoDetector makeDense() {
   auto d = DenseStereoDetector::create();
   EXPECT_TRUE(d.hasValue());
   return std::move(d).value();
-}
-
-// The scene of test_anomaly_dense.cpp: smoothed colour noise, full contrast.
-cv::Mat texture(cv::Size size, unsigned seed, double sigma) {
-  cv::Mat noise(size, CV_8UC3);
-  cv::RNG rng(seed);
-  rng.fill(noise, cv::RNG::UNIFORM, 0, 256);
-  cv::Mat smooth;
-  cv::GaussianBlur(noise, smooth, cv::Size(0, 0), sigma);
-  cv::normalize(smooth, smooth, 0, 255, cv::NORM_MINMAX);
-  return smooth;
-}
-
-// A reddish textured object at half the scene's contrast, as in the dense test.
-cv::Mat withBox(const cv::Mat& image, cv::Rect box, unsigned seed) {
-  cv::Mat out = image.clone();
-  cv::Mat object;
-  texture(box.size(), seed, 1.0).convertTo(object, CV_8UC3, 0.5);
-  object += cv::Scalar(30, 40, 120);
-  object.copyTo(out(box));
-  return out;
 }
 
 // The view from a little aside: the panorama rolled by `shift` columns.
@@ -83,16 +70,6 @@ cv::Mat relit(const cv::Mat& image, const cv::Mat& gain, unsigned seed) {
   cv::Mat out;
   f.convertTo(out, CV_8UC3);
   return out;
-}
-
-double recall(const cv::Mat& mask, cv::Rect box) {
-  return static_cast<double>(cv::countNonZero(mask(box))) / box.area();
-}
-
-int outside(const cv::Mat& mask, cv::Rect box) {
-  cv::Mat m = mask.clone();
-  m(box).setTo(0);
-  return cv::countNonZero(m);
 }
 
 TEST(RobustAnomaly, IdenticalImagesGiveAnEmptyMask) {
@@ -261,27 +238,13 @@ TEST(RobustAnomaly, NoAllocationPerFrame) {
   EXPECT_EQ(mask.data, mask_data);
 }
 
-struct Pair {
-  cv::Mat left;
-  cv::Mat right;
-  cv::Mat nonocc;
-};
-
-Pair loadPair(const std::filesystem::path& dir) {
-  Pair p{cv::imread((dir / "imL.png").string(), cv::IMREAD_COLOR),
-         cv::imread((dir / "imR.png").string(), cv::IMREAD_COLOR),
-         cv::imread((dir / "nonocc.png").string(), cv::IMREAD_GRAYSCALE)};
-  EXPECT_FALSE(p.left.empty() || p.right.empty() || p.nonocc.empty()) << dir;
-  return p;
-}
-
 // Requirement: real parallax without anomalies (Middlebury left as the
 // reference, right as live) flags at most 1 % as many pixels as are
 // non-occluded.
 TEST(RobustAnomaly, MiddleburyParallaxPairFlagsAtMostOnePercent) {
   VIGIL_REQUIRE_SHARED_DATA(data, "middlebury-v2");
   for (const char* scene : {"tsukuba", "venus"}) {
-    const Pair p = loadPair(data / scene);
+    const StereoPair p = loadStereoPair(data / scene);
     RobustStereoDetector detector = makeRobust();
     cv::Mat mask;
     detector.detect(p.right, p.left, mask);
@@ -294,7 +257,7 @@ TEST(RobustAnomaly, MiddleburyParallaxPairFlagsAtMostOnePercent) {
 
 TEST(RobustAnomaly, MiddleburyPastedBoxIsPartlyFound) {
   VIGIL_REQUIRE_SHARED_DATA(data, "middlebury-v2");
-  const Pair p = loadPair(data / "tsukuba");
+  const StereoPair p = loadStereoPair(data / "tsukuba");
   RobustStereoDetector detector = makeRobust();
   const cv::Rect box(150, 120, 60, 40);
   cv::Mat mask;

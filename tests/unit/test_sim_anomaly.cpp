@@ -23,11 +23,7 @@ namespace {
 using vigil::app::SimOptions;
 using vigil::app::SimSummary;
 
-#if defined(__SANITIZE_ADDRESS__) || !defined(NDEBUG)
-constexpr bool kOptimisedBuild = false;
-#else
-constexpr bool kOptimisedBuild = true;
-#endif
+using vigil::test::kOptimisedBuild;
 
 SimOptions world(const std::string& name, std::uint64_t seed) {
   SimOptions opt;

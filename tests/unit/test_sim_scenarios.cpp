@@ -18,11 +18,7 @@ namespace {
 using vigil::app::SimOptions;
 using vigil::app::SimSummary;
 
-#if defined(__SANITIZE_ADDRESS__) || !defined(NDEBUG)
-constexpr bool kOptimisedBuild = false;
-#else
-constexpr bool kOptimisedBuild = true;
-#endif
+using vigil::test::kOptimisedBuild;
 
 SimSummary run(SimOptions opt, const std::string& label) {
   opt.out_dir = vigil::test::scratchDir("sim_" + label);
