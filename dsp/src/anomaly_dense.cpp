@@ -65,14 +65,7 @@ void DenseStereoDetector::setMaxDisparity(int pixels) {
 void DenseStereoDetector::detect(const cv::Mat& live, const cv::Mat& reference, cv::Mat& mask) {
   CV_Assert(live.type() == reference.type() && live.size() == reference.size());
   CV_Assert(live.type() == CV_8UC3 || live.type() == CV_8UC1);
-  const int wanted = params_.max_disparity > 0 ? params_.max_disparity : defaultAnomalyDisparity(live.cols);
-  if (wanted != active_max_disparity_) {
-    // Configuration change, not the per-frame path: rebuild the DP.
-    auto stereo = DpStereo::create(symmetricRange(params_.stereo, wanted));
-    if (!stereo) CV_Error(cv::Error::StsBadArg, stereo.error().message);
-    stereo_ = std::move(stereo).value();
-    active_max_disparity_ = wanted;
-  }
+  ensureSymmetricRange(stereo_, active_max_disparity_, params_.stereo, params_.max_disparity, live.cols);
   // Reference as the left image (docs/algorithms.md §6): d per reference
   // pixel, its partner at x - d in the live image.
   stereo_.compute(reference, live, disparity_, occluded_);

@@ -247,14 +247,7 @@ void RobustStereoDetector::prepare(const cv::Mat& live, const cv::Mat& reference
   CV_Assert(live.type() == reference.type() && live.size() == reference.size());
   CV_Assert(live.type() == CV_8UC3 || live.type() == CV_8UC1);
   CV_Assert(live.cols >= params_.normalise.window && live.rows >= 1);
-  const int wanted = params_.max_disparity > 0 ? params_.max_disparity : defaultAnomalyDisparity(live.cols);
-  if (wanted != active_max_disparity_) {
-    // Configuration change, not the per-frame path: rebuild the DP.
-    auto stereo = DpStereo::create(symmetricRange(params_.stereo, wanted));
-    if (!stereo) CV_Error(cv::Error::StsBadArg, stereo.error().message);
-    stereo_ = std::move(stereo).value();
-    active_max_disparity_ = wanted;
-  }
+  ensureSymmetricRange(stereo_, active_max_disparity_, params_.stereo, params_.max_disparity, live.cols);
   if (!normaliser_ || normaliser_->width() != live.cols || normaliser_->height() != live.rows) {
     normaliser_.emplace(live.cols, live.rows, params_.normalise);  // parameters checked by create()
     blob_stack_.reserve(live.total());

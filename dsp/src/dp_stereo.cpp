@@ -6,6 +6,7 @@
 #include <cmath>
 #include <cstring>
 #include <string>
+#include <utility>
 
 namespace vigil::dsp {
 
@@ -18,6 +19,16 @@ DpStereoParams symmetricRange(const DpStereoParams& costs, int max_disparity) {
 
 int defaultAnomalyDisparity(int width) {
   return std::clamp(static_cast<int>(std::lround(width / 22.5)), 1, 255);
+}
+
+void ensureSymmetricRange(DpStereo& stereo, int& active_max_disparity, const DpStereoParams& costs,
+                          int configured_max_disparity, int width) {
+  const int wanted = configured_max_disparity > 0 ? configured_max_disparity : defaultAnomalyDisparity(width);
+  if (wanted == active_max_disparity) return;
+  auto rebuilt = DpStereo::create(symmetricRange(costs, wanted));
+  if (!rebuilt) CV_Error(cv::Error::StsBadArg, rebuilt.error().message);
+  stereo = std::move(rebuilt).value();
+  active_max_disparity = wanted;
 }
 
 namespace {

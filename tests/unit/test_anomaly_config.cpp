@@ -78,6 +78,7 @@ TEST(AnomalyConfig, ShippedFileEqualsTheBuiltInDefaults) {
   EXPECT_FLOAT_EQ(r->gate.min_weight_share, d.gate.min_weight_share);
   EXPECT_EQ(r->gate.min_anomaly_pixels, d.gate.min_anomaly_pixels);
   EXPECT_EQ(r->gate.confirm_frames, d.gate.confirm_frames);
+  EXPECT_EQ(r->gate.saturated_window_pixels, d.gate.saturated_window_pixels);
   EXPECT_EQ(r->gate.lose_frames, d.gate.lose_frames);
   EXPECT_DOUBLE_EQ(r->alarm.same_object_azimuth_deg, d.alarm.same_object_azimuth_deg);
   EXPECT_DOUBLE_EQ(r->alarm.same_object_route_m, d.alarm.same_object_route_m);

@@ -10,113 +10,16 @@
 
 #include <opencv2/core.hpp>
 
-#include "test_data.hpp"
-#include "vigil/app/firmware.hpp"
-#include "vigil/app/sim_run.hpp"
-#include "vigil/drivers/sim/scripted_gamepad.hpp"
-#include "vigil/drivers/sim/sim_camera.hpp"
-#include "vigil/drivers/sim/sim_skid_steer_base.hpp"
-#include "vigil/rtos/lockstep_scheduler.hpp"
+#include "firmware_rig.hpp"
 
 namespace {
 
-using vigil::app::Firmware;
 using vigil::app::MissionInput;
 using vigil::app::MissionState;
 using vigil::rtos::kNsPerMs;
 using vigil::rtos::TimeNs;
+using vigil::test::Rig;
 namespace sim = vigil::drivers::sim;
-
-// A base whose link can go silent: odometry stops arriving (cable pulled,
-// controller hung) while the robot keeps whatever it was doing.
-class SilenceableBase final : public vigil::drivers::BaseDriver {
- public:
-  explicit SilenceableBase(sim::SimSkidSteerBase& base) : base_(&base) {}
-  void setSilent(bool silent) {
-    if (silent && !silent_) base_->latestOdometry(frozen_);
-    silent_ = silent;
-  }
-  vigil::Expected<void> configure() override { return base_->configure(); }
-  vigil::Expected<void> activate() override { return base_->activate(); }
-  vigil::Expected<void> deactivate() override { return base_->deactivate(); }
-  vigil::drivers::LifecycleState state() const override { return base_->state(); }
-  bool send(const vigil::drivers::BaseCommand& c) override {
-    last_command_ = c;
-    return silent_ ? false : base_->send(c);
-  }
-  bool latestOdometry(vigil::drivers::BaseOdometry& o) const override {
-    if (silent_) {
-      o = frozen_;
-      return true;
-    }
-    return base_->latestOdometry(o);
-  }
-  vigil::drivers::BaseHealth health() const override { return base_->health(); }
-  std::int64_t commandTimeoutNs() const override { return base_->commandTimeoutNs(); }
-  const vigil::drivers::BaseCommand& lastCommand() const { return last_command_; }
-
- private:
-  sim::SimSkidSteerBase* base_;
-  vigil::drivers::BaseOdometry frozen_{};
-  vigil::drivers::BaseCommand last_command_{};
-  bool silent_ = false;
-};
-
-struct Rig {
-  explicit Rig(sim::ScriptedGamepadParams pad_params = {})
-      : base(sim::SimSkidSteerParams::ideal(), clock),
-        link(base),
-        pad({{0.0, 0.0, 0.0}, {6.0, 0.0, 0.0}}, vigil::drivers::TeleopMapping{}, pad_params),
-        camera([this](TimeNs, cv::Mat& image) { texture.copyTo(image); }, clock, "test camera"),
-        scheduler(clock) {
-    texture.create(480, 640, CV_8UC3);
-    cv::randu(texture, 0, 255);
-    EXPECT_TRUE(base.configure());
-    EXPECT_TRUE(base.activate());
-    EXPECT_TRUE(pad.configure());
-    EXPECT_TRUE(pad.activate());
-    vigil::app::FirmwareParams params;
-    params.camera = vigil::app::simulatedCamera();
-    params.route_file =
-        vigil::test::scratchDir(::testing::UnitTest::GetInstance()->current_test_info()->name()) /
-        "route.vgr";
-    auto fw = Firmware::create(params, {&camera, &link, &pad});
-    EXPECT_TRUE(fw) << (fw ? "" : fw.error().message);
-    firmware = std::move(*fw);
-    scheduler.add({"world", 100, 10 * kNsPerMs, 0}, [this](TimeNs now) {
-      base.step(0.01);
-      pad.update(base.truePose(), now);
-    });
-    scheduler.add({"control", 90, control_period, 0}, [this](TimeNs now) { firmware->control(now); });
-    scheduler.add({"safety", 80, 20 * kNsPerMs, 0}, [this](TimeNs now) { firmware->safety(now); });
-    scheduler.add({"io", 50, 50 * kNsPerMs, 0}, [this](TimeNs now) { firmware->io(now); });
-  }
-  void runFor(TimeNs dt) { scheduler.runUntil(clock.now() + dt); }
-  // Teach for a while: the robot is driving.
-  void startDriving() {
-    runFor(500 * kNsPerMs);
-    firmware->press(MissionInput::kTeachButton, clock.now());
-    ASSERT_EQ(firmware->state(), MissionState::kTeach);
-    runFor(3000 * kNsPerMs);
-    ASSERT_GT(base.trueLinearMps(), 0.1) << "the scripted operator drives";
-  }
-  std::optional<TimeNs> safeStopTime() const {
-    for (const auto& t : firmware->transitions())
-      if (t.to == MissionState::kSafeStop) return t.stamp_ns;
-    return std::nullopt;
-  }
-
-  const TimeNs control_period = 66'666'667;  // 15 Hz
-  std::filesystem::path route_file;
-  vigil::rtos::ManualClock clock{0};
-  sim::SimSkidSteerBase base;
-  SilenceableBase link;
-  sim::ScriptedGamepad pad;
-  cv::Mat texture;
-  sim::SimCamera camera;
-  vigil::rtos::LockstepScheduler scheduler;
-  std::unique_ptr<Firmware> firmware;
-};
 
 TEST(FirmwareSafety, SilentCameraStopsTheRobotWithin200Ms) {
   Rig rig;

@@ -44,6 +44,13 @@ DpStereoParams symmetricRange(const DpStereoParams& costs, int max_disparity);
 // The anomaly methods' default bound: width / 22.5, i.e. 16 at 360 px and 32
 // at 720 px (about 16 degrees of azimuth), clamped to 1..255.
 int defaultAnomalyDisparity(int width);
+class DpStereo;
+// Rebuilds `stereo` for [-D, D] when D changed (a configuration change, not
+// the per-frame path): D = configured_max_disparity, or the default for
+// `width` when that is 0. active_max_disparity holds the D it was built with
+// (0 = not yet). Throws cv::Exception on costs DpStereo::create rejects.
+void ensureSymmetricRange(DpStereo& stereo, int& active_max_disparity, const DpStereoParams& costs,
+                          int configured_max_disparity, int width);
 
 // Fills each run of occluded pixels in a row with the smaller (background)
 // of the disparities on its two sides, as the Middlebury evaluation expects

@@ -94,8 +94,14 @@ struct TrackGateParams {
   // blobs of equal size split the weight and must not pass.
   float min_weight_share = 0.6f;
   int min_anomaly_pixels = 30;  // in the 25 x 25 window (~5 % of it): not a speck
-  int confirm_frames = 3;       // consecutive passing frames before a track is reported
-  int lose_frames = 5;          // consecutive failing frames before it is lost
+  // An object larger than the window spreads the particles' weight over
+  // itself, so no window holds a majority (measured: a 70 x 70 px object in
+  // the raw image, ~3900 px in the panorama, gave a share of 0.31). A window
+  // this full of anomaly pixels (80 % of 25 x 25) passes whatever the share:
+  // specks and thin edges never fill it.
+  int saturated_window_pixels = 500;
+  int confirm_frames = 3;  // consecutive passing frames before a track is reported
+  int lose_frames = 5;     // consecutive failing frames before it is lost
 };
 
 enum class TrackEvent : std::uint8_t { kNone, kAcquired, kLost };
@@ -106,7 +112,8 @@ class TrackGate {
  public:
   explicit TrackGate(TrackGateParams params = {}) : params_(params) {}
   bool passes(const TrackEstimate& e) const {
-    return e.weight_share > params_.min_weight_share && e.anomaly_pixels >= params_.min_anomaly_pixels;
+    return e.anomaly_pixels >= params_.min_anomaly_pixels &&
+           (e.weight_share > params_.min_weight_share || e.anomaly_pixels >= params_.saturated_window_pixels);
   }
   TrackEvent update(const TrackEstimate& e);
   bool present() const { return present_; }

@@ -1,0 +1,96 @@
+// The firmware's anomaly task end to end, small enough for the sanitizer
+// build: teach a 6 m line in front of a textured scene, patrol it, put an
+// object into the camera's view. One alarm: the ALARM state, an event line,
+// a snapshot, lamp and siren on until the reset button; the same object
+// seen on does not alarm again; nothing alarms before it appears.
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+#include <string>
+
+#include <nlohmann/json.hpp>
+#include <opencv2/core.hpp>
+
+#include "anomaly_scenes.hpp"
+#include "firmware_rig.hpp"
+
+namespace {
+
+using vigil::app::MissionInput;
+using vigil::app::MissionState;
+using vigil::drivers::GpioOutput;
+using vigil::rtos::kNsPerMs;
+using vigil::rtos::kNsPerS;
+using vigil::test::Rig;
+
+void teachTheLine(Rig& rig) {
+  rig.runFor(500 * kNsPerMs);
+  rig.firmware->press(MissionInput::kTeachButton, rig.clock.now());
+  ASSERT_EQ(rig.firmware->state(), MissionState::kTeach);
+  for (int i = 0; i < 600 && !rig.pad.finished(); ++i) rig.runFor(100 * kNsPerMs);
+  ASSERT_TRUE(rig.pad.finished());
+  rig.firmware->press(MissionInput::kTeachButton, rig.clock.now());
+  rig.runFor(1000 * kNsPerMs);
+  ASSERT_EQ(rig.firmware->state(), MissionState::kIdle);
+  ASSERT_TRUE(std::filesystem::exists(rig.route_file));
+}
+
+int eventLines(const std::filesystem::path& events) {
+  std::ifstream in(events);
+  int n = 0;
+  for (std::string line; std::getline(in, line); ++n) {
+    const auto j = nlohmann::json::parse(line);
+    EXPECT_EQ(j["kind"], "alarm");
+    EXPECT_TRUE(std::filesystem::exists(events.parent_path() / j["snapshot"].get<std::string>())) << line;
+  }
+  return n;
+}
+
+TEST(FirmwareAnomaly, AnObjectInViewRaisesOneAlarmWithEventSnapshotLampAndSiren) {
+  Rig rig;
+  // A smooth scene, so that the unwarped panorama has texture to match.
+  rig.texture = vigil::test::texture({640, 480}, 7, 2.0);
+  teachTheLine(rig);
+  rig.firmware->press(MissionInput::kPatrolButton, rig.clock.now());
+  ASSERT_EQ(rig.firmware->state(), MissionState::kPatrol) << rig.firmware->patrolRefusal();
+  rig.runFor(2 * kNsPerS);
+  EXPECT_GT(rig.firmware->anomalyStatus().frames_processed, 20u);
+  EXPECT_TRUE(rig.firmware->alarms().empty()) << "nothing new in view yet";
+  EXPECT_FALSE(rig.outputs.get(GpioOutput::kSiren));
+
+  // Something appears beside the robot (inside the mirror's ring).
+  rig.texture = vigil::test::withBox(rig.texture, cv::Rect(400, 190, 70, 70), 11);
+  for (int i = 0; i < 30 && rig.firmware->state() != MissionState::kAlarm; ++i) rig.runFor(100 * kNsPerMs);
+  ASSERT_EQ(rig.firmware->state(), MissionState::kAlarm);
+  rig.runFor(200 * kNsPerMs);  // io: outputs, the event and its snapshot
+  ASSERT_EQ(rig.firmware->alarms().size(), 1u);
+  EXPECT_EQ(rig.firmware->alarms()[0].methodName(), "robust");
+  EXPECT_TRUE(rig.outputs.get(GpioOutput::kSiren));
+  EXPECT_TRUE(rig.outputs.get(GpioOutput::kAlarmLamp));
+  EXPECT_EQ(eventLines(rig.events_dir / "events.jsonl"), 1);
+
+  // The operator resets: lamp and siren off, patrolling on; the same object
+  // still in view raises nothing new.
+  rig.firmware->press(MissionInput::kResetButton, rig.clock.now());
+  EXPECT_EQ(rig.firmware->state(), MissionState::kPatrol);
+  rig.runFor(2 * kNsPerS);
+  EXPECT_FALSE(rig.outputs.get(GpioOutput::kSiren));
+  EXPECT_FALSE(rig.outputs.get(GpioOutput::kAlarmLamp));
+  EXPECT_EQ(rig.firmware->alarms().size(), 1u);
+  EXPECT_EQ(rig.outputs.activations(GpioOutput::kSiren), 1);
+}
+
+TEST(FirmwareAnomaly, UnknownMethodIsRefusedAtStart) {
+  vigil::app::FirmwareParams params;
+  params.camera = vigil::app::simulatedCamera();
+  params.route_file = "/tmp/unused.vgr";
+  params.anomaly.method = "magic";
+  Rig rig;
+  auto fw = vigil::app::Firmware::create(params, {&rig.camera, &rig.link, &rig.pad, &rig.outputs});
+  ASSERT_FALSE(fw);
+  EXPECT_NE(fw.error().message.find("unknown anomaly method 'magic'"), std::string::npos)
+      << fw.error().message;
+}
+
+}  // namespace
