@@ -56,7 +56,7 @@ sim-eval: release
 	build/release/app/vigil sim-eval --out build/sim-eval --seeds 10
 
 # The anomaly evaluation (paper Fig. 10) on datasets exported from the three
-# worlds: every method, normal lighting and the lighting changes (~30 min).
+# worlds: every method, normal lighting and the lighting changes.
 # Markdown in build/anomaly-eval/anomaly-eval.md, the chart in fig10.png.
 anomaly-eval: release
 	build/release/app/vigil anomaly-eval --out build/anomaly-eval --seeds 3

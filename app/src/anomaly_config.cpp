@@ -1,8 +1,6 @@
 // The anomaly-detection file (config/anomaly.toml), read with toml++.
 #include "vigil/app/anomaly_config.hpp"
 
-#include <fstream>
-#include <sstream>
 #include <string>
 
 #include <toml++/toml.h>

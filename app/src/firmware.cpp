@@ -347,12 +347,6 @@ Expected<void> Firmware::loadRoute() {
   navigator_.reset();
   route_.emplace(poses);
   navigator_ = std::make_unique<dsp::Navigator>(*route_, unwarper_, params_.navigator);
-  spectra_.spectra().assign(reader->count(), {});
-  std::vector<cv::Mat> loaded;
-  for (std::size_t i = 0; i < reader->count(); ++i) {
-    if (auto r = reader->loadImages(i, loaded); !r) return makeError(r.error().message);
-    navigator_->computeReferenceSpectrum(loaded[0], spectra_.spectra()[i]);
-  }
   colour_refs_.clear();
   if (detector_) {
     if (images.size() < 2 || images[1].width_px != anomaly_spec_.width ||
@@ -361,10 +355,15 @@ Expected<void> Firmware::loadRoute() {
                        ": taught with a different anomaly panorama than the configured " +
                        std::to_string(anomaly_spec_.width) + "x" + std::to_string(anomaly_spec_.height));
     colour_refs_.reserve(reader->count());
-    for (std::size_t i = 0; i < reader->count(); ++i) {
-      if (auto r = reader->loadImages(i, loaded); !r) return makeError(r.error().message);
-      colour_refs_.push_back(loaded[1].clone());
-    }
+  }
+  // One pass over the file: the grey image becomes the navigation's
+  // spectrum, the colour one (when detecting) the anomaly reference.
+  spectra_.spectra().assign(reader->count(), {});
+  std::vector<cv::Mat> loaded;
+  for (std::size_t i = 0; i < reader->count(); ++i) {
+    if (auto r = reader->loadImages(i, loaded); !r) return makeError(r.error().message);
+    navigator_->computeReferenceSpectrum(loaded[0], spectra_.spectra()[i]);
+    if (detector_) colour_refs_.push_back(loaded[1].clone());
   }
   return {};
 }

@@ -7,6 +7,8 @@
 
 #include <opencv2/imgproc.hpp>
 
+#include "vigil/app/anomaly_eval.hpp"
+
 namespace vigil::app {
 
 namespace {
@@ -62,18 +64,9 @@ double SimAnomalyScorer::objectAzimuthDeg(std::size_t i, double t_s, const drive
 void SimAnomalyScorer::addFrame(double t_s, const drivers::sim::Pose2D& pose, const cv::Mat& mask,
                                 const cv::Mat& truth, const AnomalyStatus& status) {
   // Pixel errors (paper §6): normalised by the truth's anomalous pixels.
-  long long truth_px = 0, fp = 0, fn = 0;
-  for (int y = 0; y < truth.rows; ++y) {
-    const auto* t = truth.ptr<std::uint8_t>(y);
-    const auto* m = mask.ptr<std::uint8_t>(y);
-    for (int x = 0; x < truth.cols; ++x) {
-      if (t[x] == 128) continue;  // ignore: counts for neither
-      const bool anomalous = t[x] > 128;
-      truth_px += anomalous ? 1 : 0;
-      fp += !anomalous && m[x] != 0 ? 1 : 0;
-      fn += anomalous && m[x] == 0 ? 1 : 0;
-    }
-  }
+  // The same counting as `vigil eval` (128 = ignore).
+  const PixelErrors errors = countErrors(mask, truth);
+  const long long truth_px = errors.truth_pixels, fp = errors.fp, fn = errors.fn;
   if (truth_px > 0) {
     fp_norm_sum_ += static_cast<double>(fp) / static_cast<double>(truth_px);
     fn_norm_sum_ += static_cast<double>(fn) / static_cast<double>(truth_px);

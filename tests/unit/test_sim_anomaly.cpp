@@ -109,30 +109,26 @@ TEST_F(SimAnomaly, CorridorAlarmsOnlyOnTheScenarioObjects) {
   expectAlarmsOnlyOnObjects(s, opt.out_dir);
 }
 
+void expectNoAlarms(const char* name, std::uint64_t seed) {
+  SimOptions opt = world(name, seed);
+  opt.score_every = 1000;  // nothing to score; saves the truth renders
+  const SimSummary s = run(opt, std::string("clean_") + name + "_" + std::to_string(seed));
+  EXPECT_TRUE(s.completed) << name << " seed " << seed;
+  EXPECT_EQ(s.alarms, 0) << name << " seed " << seed;
+}
+
 // Seeds 1-10 without anomalies, the worlds in turn: no alarm at all. The
 // lab's seeds (3, 6, 9) are in their own test below.
 TEST_F(SimAnomaly, NoAlarmsWithoutAnomalies) {
-  for (const std::uint64_t seed : {1ULL, 2ULL, 4ULL, 5ULL, 7ULL, 8ULL, 10ULL}) {
-    const char* name = seed % 3 == 1 ? "corridor" : "office";
-    SimOptions opt = world(name, seed);
-    opt.score_every = 1000;  // nothing to score; saves the truth renders
-    const SimSummary s = run(opt, "clean_" + std::to_string(seed));
-    EXPECT_TRUE(s.completed) << name << " seed " << seed;
-    EXPECT_EQ(s.alarms, 0) << name << " seed " << seed;
-  }
+  for (const std::uint64_t seed : {1ULL, 2ULL, 4ULL, 5ULL, 7ULL, 8ULL, 10ULL})
+    expectNoAlarms(seed % 3 == 1 ? "corridor" : "office", seed);
 }
 
 // Known failure, kept visible (issue 4 open): in the lab, seeds 6 and 9
 // raise one false alarm each on the striped floor 25 deg below the horizon
 // (seed 6 at the patrol's start, 0.3 m off the route; seed 9 at 10.9 m).
 TEST_F(SimAnomaly, DISABLED_LabNoAlarmsWithoutAnomalies) {
-  for (const std::uint64_t seed : {3ULL, 6ULL, 9ULL}) {
-    SimOptions opt = world("lab", seed);
-    opt.score_every = 1000;
-    const SimSummary s = run(opt, "clean_lab_" + std::to_string(seed));
-    EXPECT_TRUE(s.completed) << "lab seed " << seed;
-    EXPECT_EQ(s.alarms, 0) << "lab seed " << seed;
-  }
+  for (const std::uint64_t seed : {3ULL, 6ULL, 9ULL}) expectNoAlarms("lab", seed);
 }
 
 }  // namespace
