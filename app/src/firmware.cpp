@@ -2,11 +2,8 @@
 
 #include <cmath>
 #include <cstdio>
-#include <fstream>
 #include <string>
 #include <utility>
-
-#include <nlohmann/json.hpp>
 
 #include "vigil/app/alarm_snapshot.hpp"
 #include "vigil/app/image_io.hpp"
@@ -50,8 +47,24 @@ Expected<std::unique_ptr<Firmware>> Firmware::create(const FirmwareParams& param
         a.tracker.roulette_fraction < 0.0 || a.tracker.roulette_fraction > 1.0)
       return makeError("firmware: anomaly: tracker needs >= 1 particle, an odd window, a fraction in [0, 1]");
   }
-  return std::unique_ptr<Firmware>(
+  if (!(params.tasks.control_hz >= 1.0 && params.tasks.control_hz <= 30.0))
+    return makeError("firmware: the control rate must be 1-30 Hz");
+  if (!(params.tasks.safety_hz >= 10.0 && params.tasks.safety_hz <= 1000.0))
+    return makeError("firmware: the safety rate must be 10-1000 Hz");
+  if (params.safety.control_miss_limit < 1)
+    return makeError("firmware: safety: control_miss_limit must be >= 1");
+  if (!(params.safety.confidence_floor >= 0.0 && params.safety.confidence_floor < 1.0) ||
+      !(params.safety.confidence_slow_factor > 0.0 && params.safety.confidence_slow_factor <= 1.0))
+    return makeError(
+        "firmware: safety: confidence_floor must be in [0, 1), confidence_slow_factor in (0, 1]");
+  std::unique_ptr<Firmware> fw(
       new Firmware(params, devices, std::move(*unwarper), std::move(anomaly_unwarper), std::move(detector)));
+  if (!params.events_dir.empty()) {
+    auto log = EventLog::open(params.events_dir);
+    if (!log) return makeError("firmware: " + log.error().message);
+    fw->event_log_ = std::move(*log);
+  }
+  return fw;
 }
 
 Firmware::Firmware(const FirmwareParams& params, const FirmwareDevices& devices, dsp::Unwarper unwarper,
@@ -65,7 +78,7 @@ Firmware::Firmware(const FirmwareParams& params, const FirmwareDevices& devices,
       anomaly_unwarper_(std::move(anomaly_unwarper)),
       detector_(std::move(detector)),
       gate_(params.anomaly.gate) {
-  transitions_.reserve(1024);
+  transitions_.reserve(kTransitionHistory);
   teach_frontend_.emplace(unwarper_.mapX(), unwarper_.mapY(), unwarper_.inputSize(),
                           params_.navigator.frame_channels);
   const dsp::PanoramaSpec& spec = unwarper_.spec();
@@ -97,8 +110,28 @@ Firmware::Firmware(const FirmwareParams& params, const FirmwareDevices& devices,
 
 void Firmware::apply(const std::optional<MissionTransition>& t) {
   if (!t) return;
-  transitions_.push_back(*t);  // capacity reserved at start; the event log drains it
+  // Capacity reserved at start and never grown: the tasks that take
+  // transitions do not allocate. The io task writes them to the event log.
+  if (transitions_.size() < kTransitionHistory)
+    transitions_.push_back(*t);
+  else
+    ++transitions_dropped_;
   status_.state = t->to;
+}
+
+void Firmware::raiseFault(Fault fault, const MissionDetail& why, std::int64_t now_ns) {
+  stopBase(now_ns);  // at once, not at the next control period
+  if (mission_.state() == MissionState::kTeach) abandon_teach_ = true;  // the io task removes the half route
+  fault_ = fault;
+  apply(mission_.handle(MissionInput::kFault, now_ns, route_valid_, why));
+}
+
+void Firmware::controlFinished(std::int64_t release_ns, std::int64_t finished_ns) {
+  const std::int64_t period = periodNs(params_.tasks.control_hz);
+  if (finished_ns > release_ns + period)
+    control_misses_in_row_.fetch_add(1, std::memory_order_relaxed);
+  else
+    control_misses_in_row_.store(0, std::memory_order_relaxed);
 }
 
 void Firmware::stopBase(std::int64_t now_ns) {
@@ -114,8 +147,7 @@ void Firmware::control(std::int64_t now_ns) {
   status_.stamp_ns = now_ns;
   status_.state = mission_.state();
   if (devices_.camera->grab(frame_) == drivers::GrabStatus::kOk) {
-    have_frame_ = true;
-    last_frame_ns_ = frame_.capture_time_ns;
+    last_frame_atomic_ns_.store(frame_.capture_time_ns, std::memory_order_release);
     status_.frame_sequence = frame_.sequence;
   } else {
     // No frame this period: the safety task decides when that is a fault;
@@ -134,8 +166,24 @@ void Firmware::control(std::int64_t now_ns) {
     case MissionState::kAlarm:
       controlPatrol(now_ns, odometry, have_odometry);
       break;
-    case MissionState::kIdle:
     case MissionState::kSafeStop:
+      stopBase(now_ns);
+      // Out of a patrol the localiser keeps looking (the robot may be pushed
+      // back onto the route by hand) so that the safety task can tell when
+      // its confidence is back and the patrol button may resume.
+      if (mission_.interrupted() == MissionState::kPatrol || mission_.interrupted() == MissionState::kAlarm)
+        if (navigator_ && route_valid_) {
+          dsp::OdometryDelta delta{};
+          if (have_odometry && have_last_odometry_) {
+            delta.distance_m = signedDistance(last_odometry_, odometry);
+            delta.heading_rad = odometry.heading_rad - last_odometry_.heading_rad;
+          }
+          const dsp::NavigationState& nav = navigator_->step(frame_.image, delta, spectra_);
+          status_.navigation = nav;
+          trackConfidence(nav, now_ns);
+        }
+      break;
+    case MissionState::kIdle:
       stopBase(now_ns);
       break;
   }
@@ -150,7 +198,28 @@ void Firmware::controlTeach(std::int64_t now_ns, const drivers::BaseOdometry& od
   // zero command in the same call (TeleopMapping).
   drivers::JoystickState pad{};
   drivers::TeleopCommand cmd{};
-  if (devices_.joystick != nullptr && devices_.joystick->latest(pad)) cmd = params_.teleop.map(pad);
+  const bool have_pad = devices_.joystick != nullptr && devices_.joystick->latest(pad) && pad.connected;
+  if (have_pad) cmd = params_.teleop.map(pad);
+  // The deadman let go while the stick still asks for motion, or the pad
+  // gone, in the middle of a drive: the operator dropped it. The command is
+  // zero in this same call; the safety task makes it a SAFE_STOP.
+  bool dropped = false;
+  if (teach_driving_ && !cmd.enabled) {
+    if (!have_pad) {
+      dropped = teach_pad_seen_;
+    } else {
+      drivers::JoystickState held = pad;
+      held.buttons |= 1U << static_cast<unsigned>(params_.teleop.enable_button);
+      const drivers::TeleopCommand would = params_.teleop.map(held);
+      dropped = would.linear_mps != 0.0 || would.angular_radps != 0.0;
+    }
+  }
+  if (have_pad) teach_pad_seen_ = true;
+  teach_driving_ = cmd.enabled && (cmd.linear_mps != 0.0 || cmd.angular_radps != 0.0);
+  if (dropped && params_.safety.deadman_fault) {
+    std::int64_t none = -1;
+    deadman_dropped_ns_.compare_exchange_strong(none, now_ns, std::memory_order_release);
+  }
   if (cmd.enabled) {
     devices_.base->send({now_ns, cmd.linear_mps, cmd.angular_radps});
     status_.command_linear_mps = cmd.linear_mps;
@@ -184,6 +253,7 @@ void Firmware::controlPatrol(std::int64_t now_ns, const drivers::BaseOdometry& o
   }
   const dsp::NavigationState& nav = navigator_->step(frame_.image, delta, spectra_);
   status_.navigation = nav;
+  trackConfidence(nav, now_ns);
   if (nav.end_of_route) {
     stopBase(now_ns);
     MissionDetail at;
@@ -200,9 +270,24 @@ void Firmware::controlPatrol(std::int64_t now_ns, const drivers::BaseOdometry& o
     stopBase(now_ns);
     return;
   }
-  devices_.base->send({now_ns, nav.linear_mps, nav.angular_radps});
-  status_.command_linear_mps = nav.linear_mps;
-  status_.command_angular_radps = nav.angular_radps;
+  // Unsure where it is: slower, so that the localiser sees more frames per
+  // metre before the safety task gives up (SafetyParams).
+  const double scale =
+      localised_.load(std::memory_order_relaxed) ? 1.0 : params_.safety.confidence_slow_factor;
+  devices_.base->send({now_ns, scale * nav.linear_mps, scale * nav.angular_radps});
+  status_.command_linear_mps = scale * nav.linear_mps;
+  status_.command_angular_radps = scale * nav.angular_radps;
+}
+
+void Firmware::trackConfidence(const dsp::NavigationState& nav, std::int64_t now_ns) {
+  const bool localised = nav.confidence_mass >= params_.safety.confidence_floor;
+  localised_.store(localised, std::memory_order_relaxed);
+  if (localised) {
+    low_confidence_since_ns_.store(-1, std::memory_order_relaxed);
+  } else {
+    std::int64_t none = -1;
+    low_confidence_since_ns_.compare_exchange_strong(none, now_ns, std::memory_order_relaxed);
+  }
 }
 
 // ---------------------------------------------------------------------------
@@ -212,35 +297,66 @@ void Firmware::safety(std::int64_t now_ns) {
   const MissionState s = mission_.state();
   const bool moving_mission =
       s == MissionState::kTeach || s == MissionState::kPatrol || s == MissionState::kAlarm;
+  const bool patrolling = s == MissionState::kPatrol || s == MissionState::kAlarm;
   drivers::BaseOdometry odometry{};
   const bool have_odometry = devices_.base->latestOdometry(odometry);
-  const bool camera_silent = !have_frame_ || now_ns - last_frame_ns_ > params_.safety.camera_timeout_ns;
+  const std::int64_t last_frame_ns = last_frame_atomic_ns_.load(std::memory_order_acquire);
+  const bool camera_silent = last_frame_ns < 0 || now_ns - last_frame_ns > params_.safety.camera_timeout_ns;
   const bool base_silent = !have_odometry || now_ns - odometry.stamp_ns > params_.safety.base_timeout_ns;
-  const bool fault = camera_silent || base_silent || odometry.estop;
-  if (moving_mission && fault) {
-    stopBase(now_ns);  // at once, not at the next control period
+  const int misses = control_misses_in_row_.load(std::memory_order_relaxed);
+  const bool deadline = misses >= params_.safety.control_miss_limit;
+  const std::int64_t low_since = low_confidence_since_ns_.load(std::memory_order_relaxed);
+  const bool lost = low_since >= 0 && now_ns - low_since >= params_.safety.confidence_timeout_ns;
+  const std::int64_t dropped_at = deadman_dropped_ns_.exchange(-1, std::memory_order_acquire);
+
+  if (moving_mission) {
     // Formatted into the fixed-size detail: the safety task does not allocate.
     MissionDetail why;
+    Fault fault = Fault::kNone;
     if (camera_silent) {
+      fault = Fault::kCamera;
       std::snprintf(why.text.data(), why.text.size(), "camera silent %lld ms",
-                    static_cast<long long>(have_frame_ ? (now_ns - last_frame_ns_) / 1'000'000 : -1));
+                    static_cast<long long>(last_frame_ns >= 0 ? (now_ns - last_frame_ns) / 1'000'000 : -1));
     } else if (base_silent) {
+      fault = Fault::kBase;
       std::snprintf(why.text.data(), why.text.size(), "base link silent %lld ms",
                     static_cast<long long>(have_odometry ? (now_ns - odometry.stamp_ns) / 1'000'000 : -1));
-    } else {
+    } else if (odometry.estop) {
+      fault = Fault::kEstop;
       std::snprintf(why.text.data(), why.text.size(), "e-stop pressed");
+    } else if (deadline) {
+      fault = Fault::kDeadline;
+      std::snprintf(why.text.data(), why.text.size(), "control missed %d deadlines in a row", misses);
+    } else if (s == MissionState::kTeach && dropped_at >= 0) {
+      fault = Fault::kDeadman;
+      std::snprintf(why.text.data(), why.text.size(), "teach deadman released while driving");
+    } else if (patrolling && lost) {
+      fault = Fault::kLocalisation;
+      std::snprintf(why.text.data(), why.text.size(), "localisation lost: confidence below %.2f for %lld ms",
+                    params_.safety.confidence_floor,
+                    static_cast<long long>((now_ns - low_since) / 1'000'000));
     }
-    if (s == MissionState::kTeach) abandon_teach_ = true;  // the io task removes the half route
-    apply(mission_.handle(MissionInput::kFault, now_ns, route_valid_, why));
-  } else if (s == MissionState::kSafeStop) {
-    stopBase(now_ns);
-    if (!fault && mission_.faultActive())
-      apply(mission_.handle(MissionInput::kFaultCleared, now_ns, route_valid_));
+    if (fault != Fault::kNone) raiseFault(fault, why, now_ns);
+    return;
+  }
+  if (s != MissionState::kSafeStop) return;
+  stopBase(now_ns);
+  if (!mission_.faultActive()) {
+    // Cleared, waiting for a button: a device going quiet again re-arms it.
+    if (camera_silent || base_silent || odometry.estop)
+      apply(mission_.handle(MissionInput::kFault, now_ns, route_valid_));
+    return;
+  }
+  // The fault is over when what caused it is: the camera and base are back
+  // (and the e-stop released) whatever the cause, plus the cause's own test.
+  bool cleared = !camera_silent && !base_silent && !odometry.estop;
+  if (fault_ == Fault::kDeadline) cleared = cleared && misses == 0;
+  if (fault_ == Fault::kLocalisation) cleared = cleared && localised_.load(std::memory_order_relaxed);
+  if (cleared) {
+    apply(mission_.handle(MissionInput::kFaultCleared, now_ns, route_valid_));
+    fault_ = Fault::kNone;
   }
 }
-
-// ---------------------------------------------------------------------------
-// io
 
 void Firmware::press(MissionInput button, std::int64_t now_ns) {
   const MissionState before = mission_.state();
@@ -254,9 +370,13 @@ void Firmware::press(MissionInput button, std::int64_t now_ns) {
     route_problem_ = loaded ? MissionDetail{} : MissionDetail::of(loaded.error().message);
   }
   apply(mission_.handle(button, now_ns, route_valid_, route_valid_ ? MissionDetail{} : route_problem_));
+  if (button == MissionInput::kPatrolButton && before == MissionState::kIdle &&
+      mission_.state() == MissionState::kIdle)
+    refusal_pending_ = true;  // the io task logs why and blinks the fault lamp
   if (before == MissionState::kIdle && mission_.state() == MissionState::kTeach) startTeach(now_ns);
-  if (mission_.state() == MissionState::kPatrol && before != MissionState::kPatrol &&
-      before != MissionState::kAlarm) {
+  // A fresh patrol starts at the route's start; one resumed out of SAFE_STOP
+  // goes on from where the localiser is.
+  if (mission_.state() == MissionState::kPatrol && before == MissionState::kIdle) {
     navigator_->reset();
     startPass();
   }
@@ -279,6 +399,9 @@ void Firmware::startTeach(std::int64_t now_ns) {
   teach_index_ = 0;
   teach_dropped_ = 0;
   status_.references_taught = 0;
+  teach_driving_ = false;
+  teach_pad_seen_ = false;
+  deadman_dropped_ns_.store(-1, std::memory_order_relaxed);
 }
 
 void Firmware::drainTeachSlots(std::int64_t now_ns) {
@@ -328,7 +451,18 @@ void Firmware::io(std::int64_t now_ns) {
     if (finish_teach_requested_) finishTeach(now_ns);
   }
   writeAlarms();
+  writeTransitions();
+  if (refusal_pending_) {
+    refusal_pending_ = false;
+    event_log_.note(now_ns, "patrol refused", mission_.refused());
+    refusal_blink_until_ns_ = now_ns + 2'000'000'000;
+  }
   driveOutputs(now_ns);
+}
+
+void Firmware::writeTransitions() {
+  for (; transitions_logged_ < transitions_.size(); ++transitions_logged_)
+    event_log_.transition(transitions_[transitions_logged_]);
 }
 
 Expected<void> Firmware::loadRoute() {
@@ -372,6 +506,8 @@ Expected<void> Firmware::loadRoute() {
 // anomaly
 
 void Firmware::startPass() {
+  low_confidence_since_ns_.store(-1, std::memory_order_relaxed);
+  localised_.store(true, std::memory_order_relaxed);
   anomaly_input_.full = false;
   if (!detector_) return;
   tracker_->reset(params_.anomaly.tracker.seed);
@@ -473,29 +609,15 @@ void Firmware::writeAlarms() {
   while (alarm_count_ > 0) {
     AlarmSlot& slot = alarm_slots_[alarm_head_];
     const AlarmEvent& e = slot.event;
-    if (!params_.anomaly.events_dir.empty() && events_file_ok_) {
+    if (event_log_.enabled()) {
       char stem[32];
       std::snprintf(stem, sizeof stem, "alarm_%04u.png", e.id);
-      const std::filesystem::path snapshot = params_.anomaly.events_dir / stem;
       const cv::Mat sheet = composeAlarmSnapshot(slot.live, slot.reference, slot.mask, slot.particles_x,
                                                  slot.particles_y, e, params_.anomaly.tracker.window);
-      const auto written = writeImage(snapshot, sheet);
-      nlohmann::json line{{"kind", "alarm"},
-                          {"id", e.id},
-                          {"t_s", static_cast<double>(e.stamp_ns) / 1e9},
-                          {"frame", e.frame_sequence},
-                          {"route_distance_m", e.route_distance_m},
-                          {"azimuth_deg", e.azimuth_deg},
-                          {"elevation_deg", e.elevation_deg},
-                          {"x_px", e.x_px},
-                          {"y_px", e.y_px},
-                          {"weight_share", e.weight_share},
-                          {"anomaly_pixels", e.anomaly_pixels},
-                          {"method", std::string(e.methodName())},
-                          {"snapshot", written ? std::string(stem) : std::string()}};
-      std::ofstream log(params_.anomaly.events_dir / "events.jsonl", std::ios::app);
-      log << line.dump() << '\n';
-      if (!log) events_file_ok_ = false;  // reported once through the status; alarms still fire
+      const auto written = writeImage(params_.events_dir / stem, sheet);
+      // The transition to ALARM goes first in the log, then the alarm.
+      writeTransitions();
+      event_log_.alarm(e, written ? std::string_view(stem) : std::string_view());
     }
     alarms_.push_back(e);
     alarm_head_ = (alarm_head_ + 1) % kAlarmSlots;
@@ -508,10 +630,15 @@ void Firmware::driveOutputs(std::int64_t now_ns) {
   const MissionState s = mission_.state();
   // ALARM: lamp and siren until the reset button. SAFE_STOP: the fault lamp
   // blinks at 1 Hz. Everything else: off.
+  // A refused patrol: the fault lamp flickers at 4 Hz for 2 s (the reason is
+  // in the event log).
   const bool blink_on = (now_ns / 500'000'000) % 2 == 0;
+  const bool flicker_on = (now_ns / 125'000'000) % 2 == 0;
+  const bool refused = now_ns < refusal_blink_until_ns_;
   devices_.outputs->set(drivers::GpioOutput::kAlarmLamp, s == MissionState::kAlarm, now_ns);
   devices_.outputs->set(drivers::GpioOutput::kSiren, s == MissionState::kAlarm, now_ns);
-  devices_.outputs->set(drivers::GpioOutput::kFaultLamp, s == MissionState::kSafeStop && blink_on, now_ns);
+  devices_.outputs->set(drivers::GpioOutput::kFaultLamp,
+                        (s == MissionState::kSafeStop && blink_on) || (refused && flicker_on), now_ns);
 }
 
 }  // namespace vigil::app

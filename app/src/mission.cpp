@@ -63,15 +63,21 @@ std::optional<MissionTransition> MissionStateMachine::handle(MissionInput input,
   const bool button = input == MissionInput::kTeachButton || input == MissionInput::kPatrolButton ||
                       input == MissionInput::kResetButton;
   if (button && state_ == MissionState::kSafeStop) {
-    // Any button leaves SAFE_STOP, but only once its cause is gone.
+    // Any button leaves SAFE_STOP, but only once its cause is gone. The
+    // patrol button resumes an interrupted patrol; everything else is IDLE.
     if (fault_active_) return std::nullopt;
-    state_ = MissionState::kIdle;
+    const bool resume = input == MissionInput::kPatrolButton && route_valid &&
+                        (interrupted_ == MissionState::kPatrol || interrupted_ == MissionState::kAlarm);
+    state_ = resume ? MissionState::kPatrol : MissionState::kIdle;
     return MissionTransition{now_ns, from, state_, input, detail};
   }
   switch (input) {
     case MissionInput::kFault:
       fault_active_ = true;
-      if (state_ != MissionState::kSafeStop) to = MissionState::kSafeStop;
+      if (state_ != MissionState::kSafeStop) {
+        interrupted_ = state_;
+        to = MissionState::kSafeStop;
+      }
       break;
     case MissionInput::kFaultCleared:
       fault_active_ = false;  // SAFE_STOP is left only by a button press afterwards

@@ -232,11 +232,12 @@ Expected<SimSummary> runSimulation(const SimOptions& opt) {
   params.anomaly = opt.anomaly_params;
   params.anomaly.enabled = !opt.anomaly_method.empty();
   if (params.anomaly.enabled) params.anomaly.method = opt.anomaly_method;
-  if (opt.write_files && params.anomaly.enabled) {
-    params.anomaly.events_dir = opt.out_dir / "events";
-    fs::remove_all(params.anomaly.events_dir, ec);
-    fs::create_directories(params.anomaly.events_dir, ec);
-    if (ec) return makeError("cannot create " + params.anomaly.events_dir.string() + ": " + ec.message());
+  params.tasks.control_hz = opt.control_rate_hz;
+  if (opt.write_files) {
+    params.events_dir = opt.out_dir / "events";
+    fs::remove_all(params.events_dir, ec);
+    fs::create_directories(params.events_dir, ec);
+    if (ec) return makeError("cannot create " + params.events_dir.string() + ": " + ec.message());
   }
   auto firmware = Firmware::create(params, {&sim_camera, &base_link, &pad, &outputs});
   if (!firmware) return makeError(firmware.error().message);
@@ -246,7 +247,12 @@ Expected<SimSummary> runSimulation(const SimOptions& opt) {
   // firmware's tasks in priority order, then telemetry.
   rtos::LockstepScheduler scheduler(clock);
   const TimeNs physics_period = 10 * kNsPerMs;
-  const auto control_period = static_cast<TimeNs>(std::llround(1e9 / opt.control_rate_hz));
+  const auto tasks = taskTable(params.tasks);
+  const TaskEntry& control_task = tasks[static_cast<std::size_t>(TaskId::kControl)];
+  const TaskEntry& safety_task = tasks[static_cast<std::size_t>(TaskId::kSafety)];
+  const TaskEntry& anomaly_task = tasks[static_cast<std::size_t>(TaskId::kAnomaly)];
+  const TaskEntry& io_task = tasks[static_cast<std::size_t>(TaskId::kIo)];
+  const TimeNs control_period = control_task.period_ns;
   bool teaching_drive = false;
   std::vector<double> control_us;
   std::vector<Sample> samples;
@@ -332,16 +338,20 @@ Expected<SimSummary> runSimulation(const SimOptions& opt) {
     robot->step(static_cast<double>(physics_period) / static_cast<double>(kNsPerS));
     if (teaching_drive) pad.update(robot->truePose(), now);
   });
-  scheduler.add({"control", 90, control_period, 0}, [&](TimeNs now) {
+  auto spec = [](const TaskEntry& t) {
+    return rtos::PeriodicTaskSpec{std::string(t.name), t.priority, t.period_ns, t.phase_ns};
+  };
+  scheduler.add(spec(control_task), [&](TimeNs now) {
     const auto t0 = std::chrono::steady_clock::now();
     fw.control(now);
+    fw.controlFinished(now, clock.now());
     control_us.push_back(
         std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - t0).count());
   });
-  scheduler.add({"safety", 80, 20 * kNsPerMs, 0}, [&](TimeNs now) { fw.safety(now); });
+  scheduler.add(spec(safety_task), [&](TimeNs now) { fw.safety(now); });
   // The anomaly task takes the latest frame pair, half a control period
   // after the control task offered it.
-  scheduler.add({"anomaly", 40, control_period, control_period / 2}, [&](TimeNs now) {
+  scheduler.add(spec(anomaly_task), [&](TimeNs now) {
     const std::uint64_t before = fw.anomalyStatus().frames_processed;
     const auto t0 = std::chrono::steady_clock::now();
     fw.anomaly(now);
@@ -351,13 +361,14 @@ Expected<SimSummary> runSimulation(const SimOptions& opt) {
     if (phase == Phase::kPatrol && !export_error)
       if (auto r = scoreAnomalyFrame(); !r) export_error = r.error().message;
   });
-  scheduler.add({"io", 50, 50 * kNsPerMs, 0}, [&](TimeNs now) { fw.io(now); });
+  scheduler.add(spec(io_task), [&](TimeNs now) { fw.io(now); });
   std::optional<TimeNs> alarm_since;
   scheduler.add({"telemetry", 10, control_period, 0}, [&](TimeNs now) {
     // The operator acknowledges an alarm with the reset button.
     if (fw.state() == MissionState::kAlarm) {
       if (!alarm_since) alarm_since = now;
-      if (opt.operator_reset_s >= 0.0 && static_cast<double>(now - *alarm_since) / 1e9 >= opt.operator_reset_s) {
+      if (opt.operator_reset_s >= 0.0 &&
+          static_cast<double>(now - *alarm_since) / 1e9 >= opt.operator_reset_s) {
         fw.press(MissionInput::kResetButton, now);
         alarm_since.reset();
       }
@@ -556,13 +567,14 @@ Expected<SimSummary> runSimulation(const SimOptions& opt) {
   if (opt.write_files) {
     std::ofstream csv(opt.out_dir / "trajectory.csv");
     csv << "t_s,x_m,y_m,heading_rad,d_est_m,theta_delta_est_rad,v_mps,omega_radps,state,lateral_m,along_"
-           "error_m\n";
+           "error_m,confidence\n";
     for (const Sample& s : samples) {
       csv << s.t_s - static_cast<double>(patrol_start_ns) / 1e9 << ',' << s.truth.x_m << ',' << s.truth.y_m
           << ',' << s.truth.heading_rad << ',' << s.status.navigation.distance_m << ','
           << s.status.navigation.theta_delta_rad << ',' << s.status.command_linear_mps << ','
           << s.status.command_angular_radps << ',' << toString(s.status.state) << ',' << s.closest.distance_m
-          << ',' << s.status.navigation.distance_m - s.closest.along_m << '\n';
+          << ',' << s.status.navigation.distance_m - s.closest.along_m << ','
+          << s.status.navigation.confidence_mass << '\n';
     }
     std::ofstream taught_csv(opt.out_dir / "taught_path.csv");
     taught_csv << "x_m,y_m,heading_rad\n";

@@ -159,6 +159,14 @@ void SimSkidSteerBase::setEstop(bool pressed) {
   estop_ = pressed;
 }
 
+void SimSkidSteerBase::carryTo(const Pose2D& pose) {
+  true_pose_ = pose;
+  true_linear_mps_ = 0.0;
+  true_angular_radps_ = 0.0;
+  ramp_linear_mps_ = 0.0;
+  ramp_angular_radps_ = 0.0;
+}
+
 void SimSkidSteerBase::setStalled(bool stalled) {
   if (stalled && !stalled_) count(BaseFailure::kStall);
   stalled_ = stalled;

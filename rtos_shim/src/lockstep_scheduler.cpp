@@ -34,6 +34,15 @@ void LockstepScheduler::runUntil(TimeNs until_ns) {
     ++next->stats.releases;
     next->stats.last_release_ns = release;
     next->body(release);
+    // A body that pushed the clock past its next release (a test's slow
+    // driver) missed those releases: they are counted and skipped, as on the
+    // robot, never run as a burst of late calls.
+    const TimeNs now = clock_->now();
+    if (now > next->next_release_ns) {
+      const TimeNs missed = (now - next->next_release_ns - 1) / next->spec.period_ns + 1;
+      next->next_release_ns += missed * next->spec.period_ns;
+      next->stats.missed_releases += static_cast<std::uint64_t>(missed);
+    }
   }
   if (!stop_requested_ && clock_->now() < until_ns) clock_->set(until_ns);
 }

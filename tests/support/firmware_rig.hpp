@@ -2,11 +2,15 @@
 // A firmware test rig: the real tasks in the lockstep scheduler with
 // simulated devices, for the safety and anomaly-task tests.
 #include <filesystem>
+#include <fstream>
+#include <functional>
 #include <memory>
 #include <optional>
 #include <string>
+#include <vector>
 
 #include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
 #include <opencv2/core.hpp>
 
 #include "test_data.hpp"
@@ -67,11 +71,19 @@ class SilenceableBase final : public vigil::drivers::BaseDriver {
 // straight line, a camera that shows `texture` (whatever the pose), and
 // simulated GPIO outputs. Files go into the test's scratch folder.
 struct Rig {
-  explicit Rig(sim::ScriptedGamepadParams pad_params = {})
+  explicit Rig(sim::ScriptedGamepadParams pad_params = {}, vigil::app::SafetyParams safety = {},
+               bool anomaly_task = true)
       : base(sim::SimSkidSteerParams::ideal(), clock),
         link(base),
         pad({{0.0, 0.0, 0.0}, {6.0, 0.0, 0.0}}, vigil::drivers::TeleopMapping{}, pad_params),
-        camera([this](TimeNs, cv::Mat& image) { texture.copyTo(image); }, clock, "test camera"),
+        camera(
+            [this](TimeNs, cv::Mat& image) {
+              if (scene)
+                scene(base.truePose(), image);
+              else
+                texture.copyTo(image);
+            },
+            clock, "test camera"),
         scheduler(clock) {
     texture.create(480, 640, CV_8UC3);
     cv::randu(texture, 0, 255);
@@ -87,15 +99,24 @@ struct Rig {
     params.route_file = route_file;
     events_dir = dir / "events";
     std::filesystem::create_directories(events_dir);
-    params.anomaly.events_dir = events_dir;
+    params.events_dir = events_dir;
+    params.safety = safety;
+    params.anomaly.enabled = anomaly_task;
     auto fw = Firmware::create(params, {&camera, &link, &pad, &outputs});
     EXPECT_TRUE(fw) << (fw ? "" : fw.error().message);
     firmware = std::move(*fw);
     scheduler.add({"world", 100, 10 * kNsPerMs, 0}, [this](TimeNs now) {
-      base.step(0.01);
+      // Physics over the time that really passed: a slow control body
+      // (control_delay_ns) makes the world skip releases, not lose time.
+      base.step(static_cast<double>(now - world_time_ns) / 1e9);
+      world_time_ns = now;
       pad.update(base.truePose(), now);
     });
-    scheduler.add({"control", 90, control_period, 0}, [this](TimeNs now) { firmware->control(now); });
+    scheduler.add({"control", 90, control_period, 0}, [this](TimeNs now) {
+      if (control_delay_ns > 0) clock.advance(control_delay_ns);  // a stalled driver or a slow frame
+      firmware->control(now);
+      firmware->controlFinished(now, clock.now());
+    });
     scheduler.add({"safety", 80, 20 * kNsPerMs, 0}, [this](TimeNs now) { firmware->safety(now); });
     scheduler.add({"anomaly", 40, control_period, control_period / 2},
                   [this](TimeNs now) { firmware->anomaly(now); });
@@ -110,6 +131,23 @@ struct Rig {
     runFor(3000 * kNsPerMs);
     ASSERT_GT(base.trueLinearMps(), 0.1) << "the scripted operator drives";
   }
+  // The event log so far, one object per line; `kind` filters ("" = all).
+  std::vector<nlohmann::json> events(const std::string& kind = "") const {
+    std::vector<nlohmann::json> out;
+    std::ifstream in(events_dir / "events.jsonl");
+    for (std::string line; std::getline(in, line);) {
+      auto j = nlohmann::json::parse(line);
+      if (kind.empty() || j["kind"] == kind) out.push_back(std::move(j));
+    }
+    return out;
+  }
+  // The transitions in the event log, as "FROM>TO".
+  std::vector<std::string> loggedTransitions() const {
+    std::vector<std::string> out;
+    for (const auto& j : events("transition"))
+      out.push_back(j["from"].get<std::string>() + ">" + j["to"].get<std::string>());
+    return out;
+  }
   std::optional<TimeNs> safeStopTime() const {
     for (const auto& t : firmware->transitions())
       if (t.to == MissionState::kSafeStop) return t.stamp_ns;
@@ -117,6 +155,8 @@ struct Rig {
   }
 
   const TimeNs control_period = 66'666'667;  // 15 Hz
+  TimeNs control_delay_ns = 0;               // each control body takes this long (lockstep time)
+  TimeNs world_time_ns = 0;                  // the world's physics has run up to here
   std::filesystem::path route_file;
   std::filesystem::path events_dir;
   sim::SimGpioOutputs outputs;
@@ -125,6 +165,8 @@ struct Rig {
   SilenceableBase link;
   sim::ScriptedGamepad pad;
   cv::Mat texture;
+  // When set, what the camera sees from the robot's true pose (else `texture`).
+  std::function<void(const sim::Pose2D&, cv::Mat&)> scene;
   sim::SimCamera camera;
   vigil::rtos::LockstepScheduler scheduler;
   std::unique_ptr<Firmware> firmware;

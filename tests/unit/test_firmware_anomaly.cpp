@@ -6,10 +6,9 @@
 #include <gtest/gtest.h>
 
 #include <filesystem>
-#include <fstream>
 #include <string>
+#include <vector>
 
-#include <nlohmann/json.hpp>
 #include <opencv2/core.hpp>
 
 #include "anomaly_scenes.hpp"
@@ -36,15 +35,11 @@ void teachTheLine(Rig& rig) {
   ASSERT_TRUE(std::filesystem::exists(rig.route_file));
 }
 
-int eventLines(const std::filesystem::path& events) {
-  std::ifstream in(events);
-  int n = 0;
-  for (std::string line; std::getline(in, line); ++n) {
-    const auto j = nlohmann::json::parse(line);
-    EXPECT_EQ(j["kind"], "alarm");
-    EXPECT_TRUE(std::filesystem::exists(events.parent_path() / j["snapshot"].get<std::string>())) << line;
-  }
-  return n;
+int alarmLines(const Rig& rig) {
+  const auto alarms = rig.events("alarm");
+  for (const auto& j : alarms)
+    EXPECT_TRUE(std::filesystem::exists(rig.events_dir / j["snapshot"].get<std::string>())) << j.dump();
+  return static_cast<int>(alarms.size());
 }
 
 TEST(FirmwareAnomaly, AnObjectInViewRaisesOneAlarmWithEventSnapshotLampAndSiren) {
@@ -68,7 +63,9 @@ TEST(FirmwareAnomaly, AnObjectInViewRaisesOneAlarmWithEventSnapshotLampAndSiren)
   EXPECT_EQ(rig.firmware->alarms()[0].methodName(), "robust");
   EXPECT_TRUE(rig.outputs.get(GpioOutput::kSiren));
   EXPECT_TRUE(rig.outputs.get(GpioOutput::kAlarmLamp));
-  EXPECT_EQ(eventLines(rig.events_dir / "events.jsonl"), 1);
+  EXPECT_EQ(alarmLines(rig), 1);
+  EXPECT_EQ(rig.loggedTransitions(),
+            (std::vector<std::string>{"IDLE>TEACH", "TEACH>IDLE", "IDLE>PATROL", "PATROL>ALARM"}));
 
   // The operator resets: lamp and siren off, patrolling on; the same object
   // still in view raises nothing new.

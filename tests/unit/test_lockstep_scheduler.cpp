@@ -84,4 +84,17 @@ TEST(LockstepScheduler, RejectsBadTasks) {
   EXPECT_THROW(s.add({"y", 0, 10, 0}, nullptr), std::invalid_argument);
 }
 
+TEST(LockstepScheduler, ABodyThatOverrunsSkipsItsMissedReleases) {
+  ManualClock clock(0);
+  LockstepScheduler scheduler(clock);
+  std::vector<TimeNs> releases;
+  const std::size_t task = scheduler.add({"slow", 1, 10, 0}, [&](TimeNs release) {
+    releases.push_back(release);
+    if (release == 20) clock.advance(25);  // ends at 45: misses 30 and 40
+  });
+  scheduler.runUntil(70);
+  EXPECT_EQ(releases, (std::vector<TimeNs>{0, 10, 20, 50, 60, 70}));
+  EXPECT_EQ(scheduler.stats(task).missed_releases, 2U);
+}
+
 }  // namespace

@@ -93,10 +93,37 @@ TEST(Mission, FaultStopsFromAnyStateAndNeedsAButtonAfterItClears) {
     // The cause going away alone does not move the robot again.
     EXPECT_FALSE(m.handle(MissionInput::kFaultCleared, 14, true));
     EXPECT_EQ(m.state(), MissionState::kSafeStop);
-    t = m.handle(MissionInput::kPatrolButton, 15, true);
+    t = m.handle(MissionInput::kResetButton, 15, true);
     ASSERT_TRUE(t);
-    EXPECT_EQ(t->to, MissionState::kIdle) << "a button leaves SAFE_STOP to IDLE, never straight to motion";
+    EXPECT_EQ(t->to, MissionState::kIdle) << "reset leaves SAFE_STOP to IDLE";
   }
+}
+
+TEST(Mission, PatrolButtonResumesOnlyAnInterruptedPatrol) {
+  for (MissionState start :
+       {MissionState::kIdle, MissionState::kTeach, MissionState::kPatrol, MissionState::kAlarm}) {
+    MissionStateMachine m;
+    if (start == MissionState::kTeach) m.handle(MissionInput::kTeachButton, 0, false);
+    if (start == MissionState::kPatrol || start == MissionState::kAlarm)
+      m.handle(MissionInput::kPatrolButton, 0, true);
+    if (start == MissionState::kAlarm) m.handle(MissionInput::kAnomalyAlarm, 0, true);
+    m.handle(MissionInput::kFault, 10, true, MissionDetail::of("localisation lost"));
+    EXPECT_EQ(m.interrupted(), start);
+    m.handle(MissionInput::kFaultCleared, 11, true);
+    const auto t = m.handle(MissionInput::kPatrolButton, 12, true);
+    ASSERT_TRUE(t);
+    const bool was_patrolling = start == MissionState::kPatrol || start == MissionState::kAlarm;
+    EXPECT_EQ(t->to, was_patrolling ? MissionState::kPatrol : MissionState::kIdle)
+        << "from " << vigil::app::toString(start);
+  }
+  // Without a valid route there is nothing to resume.
+  MissionStateMachine m;
+  m.handle(MissionInput::kPatrolButton, 0, true);
+  m.handle(MissionInput::kFault, 10, true);
+  m.handle(MissionInput::kFaultCleared, 11, true);
+  const auto t = m.handle(MissionInput::kPatrolButton, 12, false);
+  ASSERT_TRUE(t);
+  EXPECT_EQ(t->to, MissionState::kIdle);
 }
 
 TEST(Mission, DetailIsTruncatedNotOverflowed) {

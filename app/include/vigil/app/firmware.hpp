@@ -6,17 +6,22 @@
 //
 //   control  camera rate  TEACH: joystick -> base, reference selection
 //                         PATROL: navigation step -> base
-//   safety   50 Hz        camera / base-link silence -> SAFE_STOP (zero velocity at once)
+//   safety   50 Hz        camera / base-link silence, e-stop, released deadman,
+//                         control deadline misses, lost localisation
+//                         -> SAFE_STOP (zero velocity at once)
 //   anomaly  latest frame  PATROL / ALARM: colour unwarp, detector against the
 //                         bracketing references, particle filter, track gate,
 //                         alarm logic -> ALARM; drops frames rather than queueing
-//   io       event rate   buttons, lamps and siren, route writing, route
+//   io       20 Hz        buttons, lamps and siren, route writing, route
 //                         loading, alarm snapshots and the event log
+//
+// The table itself (priorities, rates, budgets) is app/task_table.hpp.
 //
 // Inter-task data are plain fixed-size structs. The control body allocates
 // nothing: frames, panoramas and the teach hand-over slots are allocated
 // when the firmware is created or when a mission starts.
 #include <array>
+#include <atomic>
 #include <cstdint>
 #include <filesystem>
 #include <memory>
@@ -28,8 +33,10 @@
 
 #include "vigil/app/alarm.hpp"
 #include "vigil/app/camera_config.hpp"
+#include "vigil/app/event_log.hpp"
 #include "vigil/app/mission.hpp"
 #include "vigil/app/route_store.hpp"
+#include "vigil/app/task_table.hpp"
 #include "vigil/drivers/base.hpp"
 #include "vigil/drivers/camera.hpp"
 #include "vigil/drivers/gpio.hpp"
@@ -47,6 +54,22 @@ namespace vigil::app {
 struct SafetyParams {
   std::int64_t camera_timeout_ns = 200'000'000;  // no frame for 200 ms -> safe stop
   std::int64_t base_timeout_ns = 300'000'000;    // no odometry for 300 ms -> safe stop
+  // The control task ending after its next release this many times in a
+  // row -> safe stop (commands are then older than the loop assumes).
+  int control_miss_limit = 3;
+  // Lost localisation (paper §3.4's posterior mass near its peak,
+  // NavigationState::confidence_mass): below the floor the robot slows to
+  // slow_factor of its speed; below it for confidence_timeout_ns -> safe
+  // stop. The patrol resumes only once the mass is back above the floor
+  // and the patrol button is pressed. In the simulated patrols the mass
+  // stays within 0.83-0.98 (seed 3, all three worlds); with the lens covered
+  // it falls below 0.5 about 4.5 s later (test_firmware_safety).
+  double confidence_floor = 0.5;
+  double confidence_slow_factor = 0.5;
+  std::int64_t confidence_timeout_ns = 1'000'000'000;
+  // TEACH: the deadman let go (or the pad lost) while the operator was
+  // driving -> safe stop. Letting go with the stick centred is a pause.
+  bool deadman_fault = true;
 };
 
 // The anomaly task (paper §4-5; docs/algorithms.md §6-7).
@@ -62,11 +85,10 @@ struct AnomalyTaskParams {
   dsp::ParticleTrackerParams tracker;
   dsp::TrackGateParams gate;
   AlarmParams alarm;
-  // events.jsonl and the alarm snapshots go here; empty = none written.
-  std::filesystem::path events_dir;
 };
 
 struct FirmwareParams {
+  TaskRates tasks;
   CameraConfig camera;
   dsp::NavigatorParams navigator;
   dsp::ReferenceSelectorParams selector;
@@ -75,6 +97,9 @@ struct FirmwareParams {
   MissionOptions mission;
   SafetyParams safety;
   AnomalyTaskParams anomaly;
+  // The event log (events.jsonl) and the alarm snapshots go here; empty =
+  // none written.
+  std::filesystem::path events_dir;
 };
 
 struct FirmwareDevices {
@@ -125,10 +150,19 @@ class Firmware {
   // A button press (teach / patrol / reset), as the io task receives it.
   void press(MissionInput button, std::int64_t now_ns);
 
+  // The runtime reports when each control body ended (the real-time task's
+  // clock, or the lockstep clock a slow body pushed on). A body that ends
+  // after its next release is a deadline miss; the safety task stops the
+  // robot after SafetyParams::control_miss_limit in a row.
+  void controlFinished(std::int64_t release_ns, std::int64_t finished_ns);
+  int controlMissesInRow() const { return control_misses_in_row_.load(std::memory_order_relaxed); }
+
   MissionState state() const { return mission_.state(); }
   const ControlStatus& status() const { return status_; }
-  // Every transition so far, oldest first (the event log drains it).
+  // Every transition so far, oldest first (the event log drains it; the
+  // first kTransitionHistory are kept).
   const std::vector<MissionTransition>& transitions() const { return transitions_; }
+  const std::filesystem::path& eventLogPath() const { return event_log_.path(); }
   std::string_view patrolRefusal() const { return mission_.refused(); }
   // The frame the control task used last (raw camera image), for recording.
   const cv::Mat& lastFrame() const { return frame_.image; }
@@ -163,7 +197,13 @@ class Firmware {
   };
   static constexpr std::size_t kTeachSlots = 16;
 
+  enum class Fault : std::uint8_t { kNone, kCamera, kBase, kEstop, kDeadline, kDeadman, kLocalisation };
+  static constexpr std::size_t kTransitionHistory = 1024;
+
   void apply(const std::optional<MissionTransition>& t);
+  void raiseFault(Fault fault, const MissionDetail& why, std::int64_t now_ns);
+  void trackConfidence(const dsp::NavigationState& nav, std::int64_t now_ns);
+  void writeTransitions();
   void stopBase(std::int64_t now_ns);
   void controlTeach(std::int64_t now_ns, const drivers::BaseOdometry& odometry, bool have_odometry);
   void controlPatrol(std::int64_t now_ns, const drivers::BaseOdometry& odometry, bool have_odometry);
@@ -180,12 +220,26 @@ class Firmware {
   FirmwareDevices devices_;
   dsp::Unwarper unwarper_;
   MissionStateMachine mission_;
-  std::vector<MissionTransition> transitions_;
+  std::vector<MissionTransition> transitions_;  // capacity kTransitionHistory, never grown
+  std::size_t transitions_logged_ = 0;
+  std::size_t transitions_dropped_ = 0;
+  EventLog event_log_;
+  bool refusal_pending_ = false;  // the io task logs a refused patrol and blinks the lamp
+  std::int64_t refusal_blink_until_ns_ = 0;
+  Fault fault_ = Fault::kNone;
+
+  // Read by the safety task, written by control (atomics: on the robot they
+  // are different threads).
+  std::atomic<std::int64_t> last_frame_atomic_ns_{-1};  // capture time of the last frame, -1 none
+  std::atomic<int> control_misses_in_row_{0};
+  std::atomic<std::int64_t> deadman_dropped_ns_{-1};  // when the operator let go mid-drive
+  std::atomic<std::int64_t> low_confidence_since_ns_{-1};
+  std::atomic<bool> localised_{true};  // confidence above the floor at the last step
+  bool teach_driving_ = false;         // the last TEACH command moved the robot
+  bool teach_pad_seen_ = false;
 
   // Control task state.
   drivers::CameraFrame frame_;
-  std::int64_t last_frame_ns_ = 0;
-  bool have_frame_ = false;
   ControlStatus status_{};
   drivers::BaseOdometry last_odometry_{};
   bool have_last_odometry_ = false;
@@ -241,7 +295,6 @@ class Firmware {
   std::size_t alarm_count_ = 0;
   std::size_t alarms_dropped_ = 0;
   std::vector<AlarmEvent> alarms_;
-  bool events_file_ok_ = true;
   bool other_is_matched_ = true;
 };
 

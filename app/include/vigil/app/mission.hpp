@@ -5,6 +5,8 @@
 //   IDLE --patrol button, valid route--> PATROL --end of route--> IDLE (or PATROL again: loop)
 //   PATROL --persistent anomaly--> ALARM --reset button--> PATROL
 //   any --fault--> SAFE_STOP --button, once the cause is gone--> IDLE
+//   SAFE_STOP out of PATROL / ALARM --patrol button, cause gone--> PATROL
+//     (resumes the pass where it stopped: the localiser kept its estimate)
 //
 // Pure logic: inputs in, transitions out, each with its cause, as plain
 // fixed-size messages (for the event log, the operator console, telemetry).
@@ -68,6 +70,8 @@ class MissionStateMachine {
 
   MissionState state() const { return state_; }
   bool faultActive() const { return fault_active_; }
+  // The state a fault interrupted (meaningful in SAFE_STOP).
+  MissionState interrupted() const { return interrupted_; }
   const MissionOptions& options() const { return options_; }
   // Why the last patrol button was refused (empty if it was not).
   std::string_view refused() const { return refused_.view(); }
@@ -76,6 +80,7 @@ class MissionStateMachine {
   MissionOptions options_;
   MissionState state_ = MissionState::kIdle;
   bool fault_active_ = false;
+  MissionState interrupted_ = MissionState::kIdle;
   MissionDetail refused_;
 };
 

@@ -26,6 +26,7 @@ struct PeriodicTaskSpec {
 struct LockstepTaskStats {
   std::uint64_t releases = 0;
   TimeNs last_release_ns = 0;
+  std::uint64_t missed_releases = 0;  // skipped because a body ran past them
 };
 
 class LockstepScheduler {

@@ -105,6 +105,9 @@ class SimSkidSteerBase final : public BaseDriver {
   // the motors stay off until deactivate() + activate() (the P3-AT needs
   // ENABLE again after its e-stop).
   void setEstop(bool pressed);
+  // The robot carried somewhere by hand (at rest): the true pose jumps, the
+  // wheel odometry does not see it.
+  void carryTo(const Pose2D& pose);
   // Wheels blocked (robot against an obstacle): nothing moves, stall flag set.
   void setStalled(bool stalled);
 
