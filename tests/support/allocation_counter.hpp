@@ -6,8 +6,8 @@
 // Without AddressSanitizer the malloc family is interposed (the executable's
 // definitions win over libc's for every shared library) and forwarded to
 // glibc's __libc_* entry points; operator new reaches malloc, so it is
-// counted too. With AddressSanitizer (which owns malloc) the sanitizer's
-// public allocation hooks count instead.
+// counted too. With AddressSanitizer or ThreadSanitizer (which own malloc
+// and operator new) the sanitizer's public allocation hooks count instead.
 #include <atomic>
 #include <cstddef>
 #include <cstdint>
@@ -36,7 +36,7 @@ class AllocationScope {
 
 }  // namespace vigil::test
 
-#if defined(__SANITIZE_ADDRESS__)
+#if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
 // Part of the sanitizer runtime's public interface (declared in LLVM's
 // sanitizer/allocator_interface.h, which GCC does not ship).
 extern "C" int __sanitizer_install_malloc_and_free_hooks(  // NOLINT(bugprone-reserved-identifier)
