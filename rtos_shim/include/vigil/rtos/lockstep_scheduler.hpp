@@ -13,15 +13,9 @@
 #include <vector>
 
 #include "vigil/rtos/clock.hpp"
+#include "vigil/rtos/task_spec.hpp"
 
 namespace vigil::rtos {
-
-struct PeriodicTaskSpec {
-  std::string name;
-  int priority = 0;      // higher runs first at equal release times
-  TimeNs period_ns = 0;  // > 0
-  TimeNs phase_ns = 0;   // first release at start + phase
-};
 
 struct LockstepTaskStats {
   std::uint64_t releases = 0;
