@@ -18,20 +18,20 @@ file(GLOB VIGIL_UNIT_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/unit/te
 foreach(test_source IN LISTS VIGIL_UNIT_TESTS)
   get_filename_component(test_name ${test_source} NAME_WE)
   add_executable(${test_name} ${test_source})
-  set(test_labels unit)
+  set(test_label unit)
   if(test_name MATCHES "^test_rtos_")
     # The real-time primitives know nothing of the robot: their tests link
     # rtos_shim alone, so the ThreadSanitizer build (preset tsan) need not
     # build OpenCV-linked code or the vigil binary to run them.
     target_link_libraries(${test_name} PRIVATE vigil_rtos_shim vigil_test_support GTest::gtest GTest::gtest_main)
-    list(APPEND test_labels rtos)
+    set(test_label rtos)  # one label: gtest_discover_tests flattens a list of them
   else()
     target_link_libraries(${test_name} PRIVATE vigil_app vigil_test_support GTest::gtest GTest::gtest_main)
     add_dependencies(${test_name} vigil)
   endif()
   vigil_target_warnings(${test_name})
   gtest_discover_tests(${test_name} DISCOVERY_MODE PRE_TEST
-                       PROPERTIES LABELS "${test_labels}" ENVIRONMENT "VIGIL_TEST_TMP=${CMAKE_CURRENT_BINARY_DIR}/tmp")
+                       PROPERTIES LABELS ${test_label} ENVIRONMENT "VIGIL_TEST_TMP=${CMAKE_CURRENT_BINARY_DIR}/tmp")
 endforeach()
 
 if(VIGIL_BUILD_BENCH)
