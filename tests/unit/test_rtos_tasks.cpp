@@ -204,7 +204,7 @@ TEST(MemoryLock, LocksOrSaysWhyNot) {
 TEST(MemoryLock, PrefaultedStackDoesNotFaultAgain) {
   long again = -1;
   std::thread([&] {
-    constexpr std::size_t kBytes = 512 * 1024;
+    constexpr std::size_t kBytes = std::size_t{512} * 1024;
     vigil::rtos::prefaultStack(kBytes);
     rusage before{};
     getrusage(RUSAGE_THREAD, &before);
@@ -338,7 +338,7 @@ TEST(RtTask, PinsToAnAllowedCpuAndReportsAnImpossibleOne) {
   const auto cpu = firstAllowedCpu();
   ASSERT_TRUE(cpu.has_value());
   {
-    RtTask task(RtTaskConfig{"pinned", 0, {*cpu, 0, 64 * 1024}});
+    RtTask task(RtTaskConfig{"pinned", 0, {*cpu, 0, std::size_t{64} * 1024}});
     int ran_on = -1;
     const auto& status = task.start([&] { ran_on = sched_getcpu(); });
     task.join();
