@@ -22,15 +22,7 @@ namespace {
 using detail::location;
 using detail::Reader;
 
-// Shortest text that reads back as the same double, always with a '.' or an
-// exponent so that TOML sees a float.
-std::string formatDouble(double v) {
-  char buf[64];
-  const auto res = std::to_chars(buf, buf + sizeof buf, v);
-  std::string s(buf, res.ptr);
-  if (s.find_first_of(".eEn") == std::string::npos) s += ".0";  // 'n': inf/nan never pass validation
-  return s;
-}
+using detail::formatDouble;
 
 }  // namespace
 

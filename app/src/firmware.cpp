@@ -108,6 +108,23 @@ Firmware::Firmware(const FirmwareParams& params, const FirmwareDevices& devices,
   driveOutputs(0);
 }
 
+std::optional<MissionTransition> Firmware::transition(MissionInput input, std::int64_t now_ns,
+                                                      const MissionDetail& detail) {
+  // Every task takes transitions (control: end of route; safety: faults;
+  // io: buttons, the route store; anomaly: alarms): one short critical
+  // section, priority-inheriting so that a low-priority holder is not
+  // preempted while the control task waits.
+  const std::lock_guard<rtos::PiMutex> lock(mission_mutex_);
+  auto t = mission_.handle(input, now_ns, route_valid_.load(std::memory_order_acquire), detail);
+  apply(t);
+  return t;
+}
+
+bool Firmware::faultActive() const {
+  const std::lock_guard<rtos::PiMutex> lock(mission_mutex_);
+  return mission_.faultActive();
+}
+
 void Firmware::apply(const std::optional<MissionTransition>& t) {
   if (!t) return;
   // Capacity reserved at start and never grown: the tasks that take
@@ -116,14 +133,16 @@ void Firmware::apply(const std::optional<MissionTransition>& t) {
     transitions_.push_back(*t);
   else
     ++transitions_dropped_;
-  status_.state = t->to;
+  if (t->to == MissionState::kSafeStop) interrupted_.store(t->from, std::memory_order_relaxed);
+  state_.store(t->to, std::memory_order_release);
 }
 
 void Firmware::raiseFault(Fault fault, const MissionDetail& why, std::int64_t now_ns) {
-  stopBase(now_ns);  // at once, not at the next control period
-  if (mission_.state() == MissionState::kTeach) abandon_teach_ = true;  // the io task removes the half route
+  stopBase(now_ns, false);  // at once, not at the next control period
+  if (state() == MissionState::kTeach)
+    abandon_teach_.store(true, std::memory_order_release);  // the io task removes the half route
   fault_ = fault;
-  apply(mission_.handle(MissionInput::kFault, now_ns, route_valid_, why));
+  transition(MissionInput::kFault, now_ns, why);
 }
 
 void Firmware::controlFinished(std::int64_t release_ns, std::int64_t finished_ns) {
@@ -134,8 +153,9 @@ void Firmware::controlFinished(std::int64_t release_ns, std::int64_t finished_ns
     control_misses_in_row_.store(0, std::memory_order_relaxed);
 }
 
-void Firmware::stopBase(std::int64_t now_ns) {
+void Firmware::stopBase(std::int64_t now_ns, bool from_control) {
   devices_.base->send({now_ns, 0.0, 0.0});
+  if (!from_control) return;  // the status is the control task's
   status_.command_linear_mps = 0.0;
   status_.command_angular_radps = 0.0;
 }
@@ -144,21 +164,21 @@ void Firmware::stopBase(std::int64_t now_ns) {
 // control
 
 void Firmware::control(std::int64_t now_ns) {
+  const MissionState mission_state = state();
   status_.stamp_ns = now_ns;
-  status_.state = mission_.state();
+  status_.state = mission_state;
   if (devices_.camera->grab(frame_) == drivers::GrabStatus::kOk) {
     last_frame_atomic_ns_.store(frame_.capture_time_ns, std::memory_order_release);
     status_.frame_sequence = frame_.sequence;
   } else {
     // No frame this period: the safety task decides when that is a fault;
     // the robot does not act on a stale image.
-    if (mission_.state() == MissionState::kPatrol || mission_.state() == MissionState::kAlarm)
-      stopBase(now_ns);
+    if (mission_state == MissionState::kPatrol || mission_state == MissionState::kAlarm) stopBase(now_ns);
     return;
   }
   drivers::BaseOdometry odometry{};
   const bool have_odometry = devices_.base->latestOdometry(odometry);
-  switch (mission_.state()) {
+  switch (mission_state) {
     case MissionState::kTeach:
       controlTeach(now_ns, odometry, have_odometry);
       break;
@@ -171,8 +191,9 @@ void Firmware::control(std::int64_t now_ns) {
       // Out of a patrol the localiser keeps looking (the robot may be pushed
       // back onto the route by hand) so that the safety task can tell when
       // its confidence is back and the patrol button may resume.
-      if (mission_.interrupted() == MissionState::kPatrol || mission_.interrupted() == MissionState::kAlarm)
-        if (navigator_ && route_valid_) {
+      if (const MissionState i = interrupted_.load(std::memory_order_relaxed);
+          i == MissionState::kPatrol || i == MissionState::kAlarm)
+        if (navigator_ && route_valid_.load(std::memory_order_acquire)) {
           dsp::OdometryDelta delta{};
           if (have_odometry && have_last_odometry_) {
             delta.distance_m = signedDistance(last_odometry_, odometry);
@@ -232,16 +253,19 @@ void Firmware::controlTeach(std::int64_t now_ns, const drivers::BaseOdometry& od
   // by odometry since the last one (or every 7 cm, by configuration).
   dsp::ReferencePose taken;
   if (!selector_.update({odometry.x_m, odometry.y_m, odometry.heading_rad}, &taken)) return;
-  if (teach_count_ == kTeachSlots) {
-    ++teach_dropped_;  // the io task fell behind: counted, never blocks the loop
+  // The slots are a single-producer / single-consumer ring: control fills,
+  // io writes to the route file; each side publishes its counter.
+  const std::size_t filled = teach_filled_.load(std::memory_order_relaxed);
+  if (filled - teach_written_.load(std::memory_order_acquire) == kTeachSlots) {
+    teach_dropped_.fetch_add(1, std::memory_order_relaxed);  // io fell behind: counted, never blocks the loop
     return;
   }
-  TeachSlot& slot = teach_slots_[(teach_head_ + teach_count_) % kTeachSlots];
+  TeachSlot& slot = teach_slots_[filled % kTeachSlots];
   teach_frontend_->applyLuma(frame_.image, slot.images[0]);
   (anomaly_frontend_ ? *anomaly_frontend_ : *teach_frontend_).apply(frame_.image, slot.images[1]);
   slot.meta = {teach_index_++, taken.distance_m,  taken.x_m,
                taken.y_m,      taken.heading_rad, frame_.capture_time_ns};
-  ++teach_count_;
+  teach_filled_.store(filled + 1, std::memory_order_release);
   status_.references_taught = static_cast<int>(teach_index_);
 }
 
@@ -258,15 +282,15 @@ void Firmware::controlPatrol(std::int64_t now_ns, const drivers::BaseOdometry& o
     stopBase(now_ns);
     MissionDetail at;
     std::snprintf(at.text.data(), at.text.size(), "at %.2f m", nav.distance_m);
-    apply(mission_.handle(MissionInput::kEndOfRoute, now_ns, route_valid_, at));
-    if (mission_.state() == MissionState::kPatrol) {
+    const auto t = transition(MissionInput::kEndOfRoute, now_ns, at);
+    if (t && t->to == MissionState::kPatrol) {
       navigator_->reset();  // looping: from the start again
       startPass();
     }
     return;
   }
   offerAnomalyFrame(nav);
-  if (mission_.state() == MissionState::kAlarm && params_.mission.hold_in_alarm) {
+  if (state() == MissionState::kAlarm && params_.mission.hold_in_alarm) {
     stopBase(now_ns);
     return;
   }
@@ -294,7 +318,7 @@ void Firmware::trackConfidence(const dsp::NavigationState& nav, std::int64_t now
 // safety
 
 void Firmware::safety(std::int64_t now_ns) {
-  const MissionState s = mission_.state();
+  const MissionState s = state();
   const bool moving_mission =
       s == MissionState::kTeach || s == MissionState::kPatrol || s == MissionState::kAlarm;
   const bool patrolling = s == MissionState::kPatrol || s == MissionState::kAlarm;
@@ -340,11 +364,10 @@ void Firmware::safety(std::int64_t now_ns) {
     return;
   }
   if (s != MissionState::kSafeStop) return;
-  stopBase(now_ns);
-  if (!mission_.faultActive()) {
+  stopBase(now_ns, false);
+  if (!faultActive()) {
     // Cleared, waiting for a button: a device going quiet again re-arms it.
-    if (camera_silent || base_silent || odometry.estop)
-      apply(mission_.handle(MissionInput::kFault, now_ns, route_valid_));
+    if (camera_silent || base_silent || odometry.estop) transition(MissionInput::kFault, now_ns);
     return;
   }
   // The fault is over when what caused it is: the camera and base are back
@@ -353,69 +376,80 @@ void Firmware::safety(std::int64_t now_ns) {
   if (fault_ == Fault::kDeadline) cleared = cleared && misses == 0;
   if (fault_ == Fault::kLocalisation) cleared = cleared && localised_.load(std::memory_order_relaxed);
   if (cleared) {
-    apply(mission_.handle(MissionInput::kFaultCleared, now_ns, route_valid_));
+    transition(MissionInput::kFaultCleared, now_ns);
     fault_ = Fault::kNone;
   }
 }
 
 void Firmware::press(MissionInput button, std::int64_t now_ns) {
-  const MissionState before = mission_.state();
+  const MissionState before = state();
   if (button == MissionInput::kTeachButton && before == MissionState::kTeach) {
     finish_teach_requested_ = true;  // the io task saves the route, then TEACH ends
     return;
   }
+  // What a mission needs is made ready before its state is entered: the
+  // control task acts on the state as soon as it sees it.
+  bool teach_ready = false;
+  if (button == MissionInput::kTeachButton && before == MissionState::kIdle) {
+    auto started = startTeach();
+    if (!started) {
+      refusal_ = MissionDetail::of("teach refused: " + started.error().message);
+      refusal_pending_ = true;
+      return;
+    }
+    teach_ready = true;
+  }
   if (button == MissionInput::kPatrolButton && before == MissionState::kIdle) {
     auto loaded = loadRoute();
-    route_valid_ = static_cast<bool>(loaded);
+    route_valid_.store(static_cast<bool>(loaded), std::memory_order_release);
     route_problem_ = loaded ? MissionDetail{} : MissionDetail::of(loaded.error().message);
+    if (loaded) {
+      // A fresh patrol starts at the route's start; one resumed out of
+      // SAFE_STOP goes on from where the localiser is.
+      navigator_->reset();
+      startPass();
+    }
   }
-  apply(mission_.handle(button, now_ns, route_valid_, route_valid_ ? MissionDetail{} : route_problem_));
+  const bool valid = route_valid_.load(std::memory_order_acquire);
+  const auto t = transition(button, now_ns, valid ? MissionDetail{} : route_problem_);
   if (button == MissionInput::kPatrolButton && before == MissionState::kIdle &&
-      mission_.state() == MissionState::kIdle)
+      (!t || t->to != MissionState::kPatrol)) {
+    refusal_ = route_problem_.view().empty() ? MissionDetail::of("patrol refused") : route_problem_;
     refusal_pending_ = true;  // the io task logs why and blinks the fault lamp
-  if (before == MissionState::kIdle && mission_.state() == MissionState::kTeach) startTeach(now_ns);
-  // A fresh patrol starts at the route's start; one resumed out of SAFE_STOP
-  // goes on from where the localiser is.
-  if (mission_.state() == MissionState::kPatrol && before == MissionState::kIdle) {
-    navigator_->reset();
-    startPass();
   }
+  if (teach_ready && (!t || t->to != MissionState::kTeach)) writer_.reset();  // a fault came in between
 }
 
-void Firmware::startTeach(std::int64_t now_ns) {
+Expected<void> Firmware::startTeach() {
   RouteHeaderInfo info;
   const dsp::PanoramaSpec& spec = unwarper_.spec();
   info.images.push_back({"nav_grey", spec.width, spec.height, CV_8UC1});
   info.images.push_back({"anomaly_colour", anomaly_spec_.width, anomaly_spec_.height, CV_8UC3});
   auto writer = RouteWriter::create(params_.route_file, formatCameraConfig(params_.camera), info);
-  if (!writer) {
-    apply(mission_.handle(MissionInput::kRouteSaveFailed, now_ns, route_valid_,
-                          MissionDetail::of(writer.error().message)));
-    return;
-  }
+  if (!writer) return writer.error();
   writer_.emplace(std::move(*writer));
   selector_ = dsp::ReferenceSelector(params_.selector);
-  teach_head_ = teach_count_ = 0;
+  teach_filled_.store(0, std::memory_order_relaxed);
+  teach_written_.store(0, std::memory_order_relaxed);
   teach_index_ = 0;
-  teach_dropped_ = 0;
-  status_.references_taught = 0;
+  teach_dropped_.store(0, std::memory_order_relaxed);
   teach_driving_ = false;
   teach_pad_seen_ = false;
   deadman_dropped_ns_.store(-1, std::memory_order_relaxed);
+  return {};
 }
 
 void Firmware::drainTeachSlots(std::int64_t now_ns) {
-  while (teach_count_ > 0 && writer_) {
-    TeachSlot& slot = teach_slots_[teach_head_];
+  std::size_t written = teach_written_.load(std::memory_order_relaxed);
+  while (writer_ && written != teach_filled_.load(std::memory_order_acquire)) {
+    TeachSlot& slot = teach_slots_[written % kTeachSlots];
     if (auto r = writer_->append(slot.meta, std::span<const cv::Mat>(slot.images)); !r) {
       writer_.reset();
-      apply(mission_.handle(MissionInput::kRouteSaveFailed, now_ns, route_valid_,
-                            MissionDetail::of(r.error().message)));
-      teach_count_ = 0;
+      transition(MissionInput::kRouteSaveFailed, now_ns, MissionDetail::of(r.error().message));
+      teach_written_.store(teach_filled_.load(std::memory_order_acquire), std::memory_order_release);
       return;
     }
-    teach_head_ = (teach_head_ + 1) % kTeachSlots;
-    --teach_count_;
+    teach_written_.store(++written, std::memory_order_release);
   }
 }
 
@@ -427,26 +461,41 @@ void Firmware::finishTeach(std::int64_t now_ns) {
   const std::size_t count = writer_->count();
   writer_.reset();
   if (!committed) {
-    apply(mission_.handle(MissionInput::kRouteSaveFailed, now_ns, route_valid_,
-                          MissionDetail::of(committed.error().message)));
+    transition(MissionInput::kRouteSaveFailed, now_ns, MissionDetail::of(committed.error().message));
     return;
   }
   std::string what = std::to_string(count) + " references";
-  if (teach_dropped_ > 0) what += ", " + std::to_string(teach_dropped_) + " dropped";
-  route_valid_ = false;  // a new route: loaded afresh at the next patrol
-  apply(mission_.handle(MissionInput::kRouteSaved, now_ns, route_valid_, MissionDetail::of(what)));
+  if (const auto dropped = teach_dropped_.load(std::memory_order_relaxed); dropped > 0)
+    what += ", " + std::to_string(dropped) + " dropped";
+  route_valid_.store(false, std::memory_order_release);  // a new route: loaded afresh at the next patrol
+  transition(MissionInput::kRouteSaved, now_ns, MissionDetail::of(what));
 }
 
 void Firmware::io(std::int64_t now_ns) {
-  if (abandon_teach_) {
+  if (devices_.buttons != nullptr) {
+    drivers::ButtonPress p;
+    while (devices_.buttons->nextPress(p)) {
+      switch (p.button) {
+        case drivers::GpioButton::kTeach:
+          press(MissionInput::kTeachButton, now_ns);
+          break;
+        case drivers::GpioButton::kPatrol:
+          press(MissionInput::kPatrolButton, now_ns);
+          break;
+        case drivers::GpioButton::kReset:
+          press(MissionInput::kResetButton, now_ns);
+          break;
+      }
+    }
+  }
+  if (abandon_teach_.exchange(false, std::memory_order_acq_rel)) {
     // A teach run cut short by a fault is not a route: the temporary file
     // goes, the previous route (if any) stays.
-    abandon_teach_ = false;
     writer_.reset();
-    teach_count_ = 0;
+    teach_written_.store(teach_filled_.load(std::memory_order_acquire), std::memory_order_release);
     finish_teach_requested_ = false;
   }
-  if (mission_.state() == MissionState::kTeach) {
+  if (state() == MissionState::kTeach) {
     drainTeachSlots(now_ns);
     if (finish_teach_requested_) finishTeach(now_ns);
   }
@@ -454,15 +503,25 @@ void Firmware::io(std::int64_t now_ns) {
   writeTransitions();
   if (refusal_pending_) {
     refusal_pending_ = false;
-    event_log_.note(now_ns, "patrol refused", mission_.refused());
+    event_log_.note(now_ns, "refused", refusal_.view());
     refusal_blink_until_ns_ = now_ns + 2'000'000'000;
   }
   driveOutputs(now_ns);
 }
 
 void Firmware::writeTransitions() {
-  for (; transitions_logged_ < transitions_.size(); ++transitions_logged_)
-    event_log_.transition(transitions_[transitions_logged_]);
+  // Copied out under the lock, written (slow: the disk) outside it.
+  std::array<MissionTransition, 16> pending;
+  for (;;) {
+    std::size_t n = 0;
+    {
+      const std::lock_guard<rtos::PiMutex> lock(mission_mutex_);
+      while (n < pending.size() && transitions_logged_ < transitions_.size())
+        pending[n++] = transitions_[transitions_logged_++];
+    }
+    if (n == 0) return;
+    for (std::size_t i = 0; i < n; ++i) event_log_.transition(pending[i]);
+  }
 }
 
 Expected<void> Firmware::loadRoute() {
@@ -508,30 +567,35 @@ Expected<void> Firmware::loadRoute() {
 void Firmware::startPass() {
   low_confidence_since_ns_.store(-1, std::memory_order_relaxed);
   localised_.store(true, std::memory_order_relaxed);
-  anomaly_input_.full = false;
-  if (!detector_) return;
-  tracker_->reset(params_.anomaly.tracker.seed);
-  gate_.reset();
-  alarm_logic_->newPass();
+  new_pass_.store(true, std::memory_order_release);  // the anomaly task resets its own state
 }
 
 void Firmware::offerAnomalyFrame(const dsp::NavigationState& nav) {
   if (!detector_ || colour_refs_.empty()) return;
-  if (anomaly_input_.full) {
-    ++anomaly_status_.frames_dropped;  // the anomaly task is busy: drop, never queue
+  if (anomaly_input_.full.load(std::memory_order_acquire)) {
+    anomaly_frames_dropped_.fetch_add(1, std::memory_order_relaxed);  // the task is busy: drop, never queue
     return;
   }
   frame_.image.copyTo(anomaly_input_.raw);  // same size: no allocation
   anomaly_input_.nav = nav;
   anomaly_input_.stamp_ns = frame_.capture_time_ns;
   anomaly_input_.sequence = frame_.sequence;
-  anomaly_input_.full = true;
+  anomaly_input_.full.store(true, std::memory_order_release);
+  if (anomaly_trigger_) anomaly_trigger_();
 }
 
 void Firmware::anomaly(std::int64_t now_ns) {
-  if (!anomaly_input_.full) return;
+  if (!detector_) return;
   AnomalyInput& in = anomaly_input_;
-  const MissionState state = mission_.state();
+  if (new_pass_.exchange(false, std::memory_order_acq_rel)) {
+    tracker_->reset(params_.anomaly.tracker.seed);
+    gate_.reset();
+    alarm_logic_->newPass();
+    in.full.store(false, std::memory_order_release);  // a frame from the last pass
+    return;
+  }
+  if (!in.full.load(std::memory_order_acquire)) return;
+  const MissionState mission_state = state();
   const int n = static_cast<int>(colour_refs_.size());
   const dsp::NavigationState& nav = in.nav;
   // The reference nearer to the estimate is the one compared (§4); the other
@@ -539,9 +603,9 @@ void Firmware::anomaly(std::int64_t now_ns) {
   const bool front_nearer = nav.bracket_fraction >= 0.5;
   const int matched = front_nearer ? nav.bracket_front : nav.bracket_behind;
   int other = front_nearer ? nav.bracket_behind : nav.bracket_front;
-  if (!detector_ || !route_ || (state != MissionState::kPatrol && state != MissionState::kAlarm) ||
+  if (!route_ || (mission_state != MissionState::kPatrol && mission_state != MissionState::kAlarm) ||
       matched < 0 || matched >= n) {
-    in.full = false;
+    in.full.store(false, std::memory_order_release);
     return;
   }
   if (other < 0 || other >= n) other = matched;
@@ -572,6 +636,7 @@ void Firmware::anomaly(std::int64_t now_ns) {
   st.stamp_ns = in.stamp_ns;
   st.frame_sequence = in.sequence;
   ++st.frames_processed;
+  st.frames_dropped = anomaly_frames_dropped_.load(std::memory_order_relaxed);
   st.route_distance_m = nav.distance_m;
   st.reference = matched;
   st.anomaly_pixels = cv::countNonZero(anomaly_mask_);
@@ -579,35 +644,37 @@ void Firmware::anomaly(std::int64_t now_ns) {
   st.track_confirmed = gate_.present();
   const auto alarm = alarm_logic_->update(
       {in.stamp_ns, in.sequence, nav.distance_m, estimate, gate_.present(), gate_.passes(estimate)});
-  in.full = false;
+  in.full.store(false, std::memory_order_release);
   if (!alarm) return;
   st.alarms = alarm_logic_->alarmsRaised();
-  if (alarm_count_ == kAlarmSlots) {
+  const std::size_t filled = alarm_filled_.load(std::memory_order_relaxed);
+  if (filled - alarm_written_.load(std::memory_order_acquire) == kAlarmSlots) {
     ++alarms_dropped_;  // io is behind: the alarm still fires, its snapshot is lost
   } else {
-    AlarmSlot& slot = alarm_slots_[(alarm_head_ + alarm_count_) % kAlarmSlots];
+    AlarmSlot& slot = alarm_slots_[filled % kAlarmSlots];
     slot.event = *alarm;
     anomaly_live_.copyTo(slot.live);
     anomaly_ref_.copyTo(slot.reference);
     anomaly_mask_.copyTo(slot.mask);
     slot.particles_x.assign(tracker_->xs().begin(), tracker_->xs().end());
     slot.particles_y.assign(tracker_->ys().begin(), tracker_->ys().end());
-    ++alarm_count_;
+    alarm_filled_.store(filled + 1, std::memory_order_release);
   }
   MissionDetail why;
   std::snprintf(why.text.data(), why.text.size(),
                 "alarm %u (%.*s): azimuth %.0f deg, elevation %.0f deg, at %.2f m", alarm->id,
                 static_cast<int>(alarm->methodName().size()), alarm->methodName().data(), alarm->azimuth_deg,
                 alarm->elevation_deg, alarm->route_distance_m);
-  apply(mission_.handle(MissionInput::kAnomalyAlarm, now_ns, route_valid_, why));
+  transition(MissionInput::kAnomalyAlarm, now_ns, why);
 }
 
 // ---------------------------------------------------------------------------
 // io: alarm snapshots, the event log, lamps and siren
 
 void Firmware::writeAlarms() {
-  while (alarm_count_ > 0) {
-    AlarmSlot& slot = alarm_slots_[alarm_head_];
+  std::size_t done = alarm_written_.load(std::memory_order_relaxed);
+  while (done != alarm_filled_.load(std::memory_order_acquire)) {
+    AlarmSlot& slot = alarm_slots_[done % kAlarmSlots];
     const AlarmEvent& e = slot.event;
     if (event_log_.enabled()) {
       char stem[32];
@@ -620,14 +687,13 @@ void Firmware::writeAlarms() {
       event_log_.alarm(e, written ? std::string_view(stem) : std::string_view());
     }
     alarms_.push_back(e);
-    alarm_head_ = (alarm_head_ + 1) % kAlarmSlots;
-    --alarm_count_;
+    alarm_written_.store(++done, std::memory_order_release);
   }
 }
 
 void Firmware::driveOutputs(std::int64_t now_ns) {
   if (devices_.outputs == nullptr) return;
-  const MissionState s = mission_.state();
+  const MissionState s = state();
   // ALARM: lamp and siren until the reset button. SAFE_STOP: the fault lamp
   // blinks at 1 Hz. Everything else: off.
   // A refused patrol: the fault lamp flickers at 4 Hz for 2 s (the reason is

@@ -22,6 +22,8 @@ int main(int argc, char** argv) {
       vigil::app::addSimCommand(app),
       vigil::app::addSimEvalCommand(app),
       vigil::app::addAnomalyEvalCommand(app),
+      vigil::app::addConfigCommand(app),
+      vigil::app::addRunCommand(app),
   };
 
   try {

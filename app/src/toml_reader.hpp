@@ -3,6 +3,7 @@
 // anomaly detection, ...): the first problem found is kept as the error with
 // its file position ("<file>:<line>:<column>: <what>"), unknown keys are
 // errors, and later reads become no-ops. Internal to app/.
+#include <charconv>
 #include <cmath>
 #include <cstdint>
 #include <filesystem>
@@ -39,8 +40,21 @@ inline Expected<toml::table> parseToml(std::string_view text, std::string_view s
   try {
     return toml::parse(text, source_name);
   } catch (const toml::parse_error& e) {
-    return makeError(location(source_name, e.source()) + ": " + std::string(e.description()));
+    std::string message = location(source_name, e.source()) + ": " + std::string(e.description());
+    for (char& c : message)
+      if (static_cast<unsigned char>(c) < 0x20) c = ' ';  // one line, whatever the file held
+    return makeError(message);
   }
+}
+
+// Shortest text that reads back as the same double, always with a '.' or an
+// exponent so that TOML sees a float.
+inline std::string formatDouble(double v) {
+  char buf[64];
+  const auto res = std::to_chars(buf, buf + sizeof buf, v);
+  std::string s(buf, res.ptr);
+  if (s.find_first_of(".eEn") == std::string::npos) s += ".0";  // 'n': inf/nan never pass validation
+  return s;
 }
 
 inline std::string location(std::string_view source, const toml::source_region& region) {
@@ -62,7 +76,15 @@ class Reader {
   Error error() const { return *error_; }
 
   void fail(const toml::source_region& region, const std::string& message) {
-    if (!error_) error_ = makeError(location(source_, region) + ": " + message);
+    if (!error_) error_ = makeError(oneLine(location(source_, region) + ": " + message));
+  }
+
+  // An error is one line, whatever the file held (a value quoted back in a
+  // message may contain escaped newlines or control characters).
+  static std::string oneLine(std::string text) {
+    for (char& c : text)
+      if (static_cast<unsigned char>(c) < 0x20) c = ' ';
+    return text;
   }
 
   // Unknown keys are errors: a misspelt key would otherwise silently fall back
@@ -145,6 +167,38 @@ class Reader {
       return {};
     }
     return node->as_string()->get();
+  }
+
+  // An optional string.
+  std::string string(const toml::table& t, std::string_view path, std::string_view key,
+                     std::string_view fallback) {
+    if (t.get(key) == nullptr) return std::string(fallback);
+    return string(t, path, key);
+  }
+
+  // An optional string that must be one of `allowed`.
+  std::string choice(const toml::table& t, std::string_view path, std::string_view key,
+                     std::string_view fallback, std::initializer_list<std::string_view> allowed) {
+    std::string v = string(t, path, key, fallback);
+    for (std::string_view a : allowed)
+      if (v == a) return v;
+    std::string list;
+    for (std::string_view a : allowed) list += (list.empty() ? "" : " | ") + std::string(a);
+    fail(regionOf(t, key), "'" + qualified(path, key) + "' must be " + list + " (got '" + v + "')");
+    return std::string(fallback);
+  }
+
+  // An optional number within [min_value, max_value].
+  double numberIn(const toml::table& t, std::string_view path, std::string_view key, double fallback,
+                  double min_value, double max_value) {
+    const double v = number(t, path, key, fallback);
+    if (!failed() && !(v >= min_value && v <= max_value)) {
+      std::ostringstream msg;
+      msg << "'" << qualified(path, key) << "' must be within " << min_value << " and " << max_value
+          << " (got " << v << ")";
+      fail(regionOf(t, key), msg.str());
+    }
+    return v;
   }
 
   std::vector<double> numbers(const toml::table& t, std::string_view path, std::string_view key) {

@@ -79,9 +79,10 @@ void expectAlarmsOnlyOnObjects(const SimSummary& s, const std::filesystem::path&
   EXPECT_LE(*s.tracking_error_px, 20.0);
   std::ifstream events(out / "events" / "events.jsonl");
   int lines = 0;
-  for (std::string line; std::getline(events, line); ++lines) {
+  for (std::string line; std::getline(events, line);) {
     const auto j = nlohmann::json::parse(line);
-    EXPECT_EQ(j["kind"], "alarm");
+    if (j["kind"] != "alarm") continue;  // transitions are in the log too
+    ++lines;
     EXPECT_EQ(j["method"], "robust");
     EXPECT_TRUE(std::filesystem::exists(out / "events" / j["snapshot"].get<std::string>())) << line;
   }

@@ -32,6 +32,8 @@ Command addDemoCommand(CLI::App& app);
 Command addSimCommand(CLI::App& app);
 Command addSimEvalCommand(CLI::App& app);
 Command addAnomalyEvalCommand(CLI::App& app);
+Command addConfigCommand(CLI::App& app);
+Command addRunCommand(CLI::App& app);
 
 // Prints "vigil <command>: <message>" on stderr and returns kExitBadInput.
 int badInput(const std::string& command, const std::string& message);

@@ -24,6 +24,7 @@
 #include <atomic>
 #include <cstdint>
 #include <filesystem>
+#include <functional>
 #include <memory>
 #include <optional>
 #include <string>
@@ -48,6 +49,7 @@
 #include "vigil/dsp/remap.hpp"
 #include "vigil/dsp/route_model.hpp"
 #include "vigil/dsp/unwarp.hpp"
+#include "vigil/rtos/pi_mutex.hpp"
 
 namespace vigil::app {
 
@@ -107,6 +109,7 @@ struct FirmwareDevices {
   drivers::BaseDriver* base = nullptr;      // required
   drivers::Joystick* joystick = nullptr;    // required for teaching
   drivers::GpioOutputs* outputs = nullptr;  // lamps and siren; optional
+  drivers::GpioButtons* buttons = nullptr;  // teach / patrol / reset; optional (press() also works)
 };
 
 // What the control task published last (latest value, for telemetry).
@@ -147,8 +150,14 @@ class Firmware {
   void io(std::int64_t now_ns);
   void anomaly(std::int64_t now_ns);
 
-  // A button press (teach / patrol / reset), as the io task receives it.
+  // A button press (teach / patrol / reset), as the io task receives it
+  // (the io task's thread: it loads routes and opens files).
   void press(MissionInput button, std::int64_t now_ns);
+
+  // On the robot the anomaly task sleeps until the control task hands it a
+  // frame: this is called (from the control task) after each hand-over.
+  // Set before the tasks start; must not block.
+  void setAnomalyTrigger(std::function<void()> trigger) { anomaly_trigger_ = std::move(trigger); }
 
   // The runtime reports when each control body ended (the real-time task's
   // clock, or the lockstep clock a slow body pushed on). A body that ends
@@ -157,12 +166,18 @@ class Firmware {
   void controlFinished(std::int64_t release_ns, std::int64_t finished_ns);
   int controlMissesInRow() const { return control_misses_in_row_.load(std::memory_order_relaxed); }
 
-  MissionState state() const { return mission_.state(); }
+  // Safe to read from any thread (a copy the transitions keep up to date).
+  MissionState state() const { return state_.load(std::memory_order_acquire); }
   const ControlStatus& status() const { return status_; }
   // Every transition so far, oldest first (the event log drains it; the
   // first kTransitionHistory are kept).
   const std::vector<MissionTransition>& transitions() const { return transitions_; }
   const std::filesystem::path& eventLogPath() const { return event_log_.path(); }
+  // A line in the event log ("shutdown", ...): the io task's thread, or any
+  // thread once the tasks have stopped.
+  void logNote(std::int64_t now_ns, std::string_view kind, std::string_view detail) {
+    event_log_.note(now_ns, kind, detail);
+  }
   std::string_view patrolRefusal() const { return mission_.refused(); }
   // The frame the control task used last (raw camera image), for recording.
   const cv::Mat& lastFrame() const { return frame_.image; }
@@ -200,14 +215,19 @@ class Firmware {
   enum class Fault : std::uint8_t { kNone, kCamera, kBase, kEstop, kDeadline, kDeadman, kLocalisation };
   static constexpr std::size_t kTransitionHistory = 1024;
 
-  void apply(const std::optional<MissionTransition>& t);
+  // Takes the input to the state machine under mission_mutex_ (any task).
+  std::optional<MissionTransition> transition(MissionInput input, std::int64_t now_ns,
+                                              const MissionDetail& detail = {});
+  void apply(const std::optional<MissionTransition>& t);  // mission_mutex_ held
+  bool faultActive() const;
   void raiseFault(Fault fault, const MissionDetail& why, std::int64_t now_ns);
   void trackConfidence(const dsp::NavigationState& nav, std::int64_t now_ns);
   void writeTransitions();
-  void stopBase(std::int64_t now_ns);
+  // from_control: also record the zero command in the control status.
+  void stopBase(std::int64_t now_ns, bool from_control = true);
   void controlTeach(std::int64_t now_ns, const drivers::BaseOdometry& odometry, bool have_odometry);
   void controlPatrol(std::int64_t now_ns, const drivers::BaseOdometry& odometry, bool have_odometry);
-  void startTeach(std::int64_t now_ns);
+  Expected<void> startTeach();
   void finishTeach(std::int64_t now_ns);
   Expected<void> loadRoute();
   void drainTeachSlots(std::int64_t now_ns);
@@ -219,12 +239,16 @@ class Firmware {
   FirmwareParams params_;
   FirmwareDevices devices_;
   dsp::Unwarper unwarper_;
+  mutable rtos::PiMutex mission_mutex_;  // guards mission_, transitions_ and their counters
   MissionStateMachine mission_;
-  std::vector<MissionTransition> transitions_;  // capacity kTransitionHistory, never grown
+  std::atomic<MissionState> state_{MissionState::kIdle};
+  std::atomic<MissionState> interrupted_{MissionState::kIdle};  // what the last fault interrupted
+  std::vector<MissionTransition> transitions_;                  // capacity kTransitionHistory, never grown
   std::size_t transitions_logged_ = 0;
   std::size_t transitions_dropped_ = 0;
   EventLog event_log_;
-  bool refusal_pending_ = false;  // the io task logs a refused patrol and blinks the lamp
+  bool refusal_pending_ = false;  // the io task logs a refused button and blinks the lamp
+  MissionDetail refusal_;
   std::int64_t refusal_blink_until_ns_ = 0;
   Fault fault_ = Fault::kNone;
 
@@ -248,19 +272,19 @@ class Firmware {
   std::optional<dsp::BilinearRemap> teach_frontend_;  // the same unwarp + luma as patrol
   dsp::ReferenceSelector selector_;
   std::array<TeachSlot, kTeachSlots> teach_slots_{};
-  std::size_t teach_head_ = 0;   // next slot the io task writes
-  std::size_t teach_count_ = 0;  // filled, not yet written
+  std::atomic<std::size_t> teach_filled_{0};   // slots control filled (a running count)
+  std::atomic<std::size_t> teach_written_{0};  // slots io wrote
   std::uint32_t teach_index_ = 0;
-  std::size_t teach_dropped_ = 0;
+  std::atomic<std::size_t> teach_dropped_{0};
   std::optional<RouteWriter> writer_;
   bool finish_teach_requested_ = false;
-  bool abandon_teach_ = false;  // set by the safety task, acted on by io (file work)
+  std::atomic<bool> abandon_teach_{false};  // set by the safety task, acted on by io (file work)
 
   // Patrol: the route and its reference spectra (loaded at PATROL entry).
   std::optional<dsp::RouteGeometry> route_;
   dsp::InMemoryReferenceSpectra spectra_;
   std::unique_ptr<dsp::Navigator> navigator_;
-  bool route_valid_ = false;
+  std::atomic<bool> route_valid_{false};
   MissionDetail route_problem_;
 
   // Anomaly task. Control hands over the raw frame and the navigation state
@@ -270,7 +294,7 @@ class Firmware {
     dsp::NavigationState nav{};
     std::int64_t stamp_ns = 0;
     std::uint64_t sequence = 0;
-    bool full = false;
+    std::atomic<bool> full{false};  // control sets it, the anomaly task clears it
   };
   // An alarm waiting for the io task: the event and its snapshot images.
   struct AlarmSlot {
@@ -291,8 +315,11 @@ class Firmware {
   AnomalyStatus anomaly_status_{};
   cv::Mat anomaly_live_, anomaly_ref_, anomaly_ref_other_, anomaly_mask_;
   std::array<AlarmSlot, kAlarmSlots> alarm_slots_{};
-  std::size_t alarm_head_ = 0;
-  std::size_t alarm_count_ = 0;
+  std::atomic<std::size_t> alarm_filled_{0};  // a running count: anomaly fills, io writes
+  std::atomic<std::size_t> alarm_written_{0};
+  std::atomic<bool> new_pass_{false};  // set by whoever starts a pass, acted on by the anomaly task
+  std::atomic<std::uint64_t> anomaly_frames_dropped_{0};
+  std::function<void()> anomaly_trigger_;
   std::size_t alarms_dropped_ = 0;
   std::vector<AlarmEvent> alarms_;
   bool other_is_matched_ = true;

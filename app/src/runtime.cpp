@@ -1,0 +1,320 @@
+#include "vigil/app/runtime.hpp"
+
+#include <chrono>
+#include <memory>
+#include <optional>
+#include <sstream>
+#include <thread>
+#include <utility>
+
+#include <spdlog/spdlog.h>
+
+#include "vigil/app/firmware.hpp"
+#include "vigil/app/sim_hardware.hpp"
+#include "vigil/app/task_table.hpp"
+#include "vigil/rtos/lockstep_scheduler.hpp"
+#include "vigil/rtos/memory_lock.hpp"
+#include "vigil/rtos/rt_task.hpp"
+
+namespace vigil::app {
+
+namespace {
+
+using rtos::TimeNs;
+constexpr TimeNs kWorldPeriodNs = 10'000'000;  // the simulated world's physics step
+constexpr std::size_t kPrefaultStackBytes = 256 * 1024;
+
+rtos::PeriodicTaskSpec specOf(const TaskEntry& t) {
+  return {std::string(t.name), t.priority, t.period_ns, t.phase_ns};
+}
+
+std::string describe(const MissionTransition& t) {
+  std::string s = std::string(toString(t.from)) + " -> " + std::string(toString(t.to)) + " (" +
+                  std::string(toString(t.cause));
+  if (!t.detail.view().empty()) s += ": " + std::string(t.detail.view());
+  return s + ")";
+}
+
+// Lockstep: what a task body cost in wall time goes into the same
+// statistics the real-time tasks keep (no jitter: releases are exact).
+class WallTimer {
+ public:
+  explicit WallTimer(rtos::TaskStats& stats) : stats_(&stats) {}
+  template <typename F>
+  void run(TimeNs release_ns, TimeNs period_ns, F body) {
+    const auto t0 = std::chrono::steady_clock::now();
+    body();
+    const auto dt =
+        std::chrono::duration_cast<std::chrono::nanoseconds>(std::chrono::steady_clock::now() - t0);
+    stats_->recordCycle(release_ns, release_ns, release_ns + dt.count(), release_ns + period_ns, 0);
+  }
+
+ private:
+  rtos::TaskStats* stats_;
+};
+
+// The ordered end of a run: base stopped, outputs off, the log told.
+void shutDown(Firmware& fw, const FirmwareDevices& devices, TimeNs now_ns, const std::string& why) {
+  devices.base->send({now_ns, 0.0, 0.0});
+  if (devices.outputs != nullptr)
+    for (auto line :
+         {drivers::GpioOutput::kAlarmLamp, drivers::GpioOutput::kFaultLamp, drivers::GpioOutput::kSiren})
+      devices.outputs->set(line, false, now_ns);
+  fw.logNote(now_ns, "shutdown", why);
+}
+
+void finish(RunReport& report, const Firmware& fw, const SimHardware* sim) {
+  report.final_state = fw.state();
+  for (const MissionTransition& t : fw.transitions()) {
+    report.transitions.push_back(describe(t));
+    if (t.cause == MissionInput::kEndOfRoute) report.route_completed = true;
+  }
+  report.alarms = fw.alarms().size();
+  report.event_log = fw.eventLogPath();
+  if (sim != nullptr) {
+    for (auto line :
+         {drivers::GpioOutput::kAlarmLamp, drivers::GpioOutput::kFaultLamp, drivers::GpioOutput::kSiren})
+      report.outputs[drivers::toString(line)] = {sim->outputs().activations(line), sim->outputs().get(line)};
+    report.operator_phase = std::string(toString(sim->phase()));
+    if (!sim->note().empty()) report.notes.push_back("simulated operator: " + sim->note());
+  }
+}
+
+bool stopRequested(const RunOptions& o) {
+  return o.stop != nullptr && o.stop->load(std::memory_order_acquire);
+}
+
+Expected<RunReport> runLockstep(const RobotConfig& config, const RunOptions& options) {
+  const auto wall0 = std::chrono::steady_clock::now();
+  rtos::ManualClock clock(0);
+  auto sim = SimHardware::create(config, clock);
+  if (!sim) return sim.error();
+  SimHardware& hw = **sim;
+  const FirmwareDevices devices = hw.devices();
+  auto created = Firmware::create(config.firmware, devices);
+  if (!created) return created.error();
+  Firmware& fw = **created;
+  hw.attach(fw);
+
+  const auto table = taskTable(config.firmware.tasks);
+  std::array<rtos::TaskStats, kTaskCount> stats;
+  rtos::LockstepScheduler scheduler(clock);
+  scheduler.add({"world", 100, kWorldPeriodNs, 0}, [&](TimeNs now) { hw.step(now); });
+  for (const TaskEntry& t : table) {
+    WallTimer timer(stats[static_cast<std::size_t>(t.id)]);
+    std::function<void(TimeNs)> body;
+    switch (t.id) {
+      case TaskId::kControl:
+        body = [&fw, &clock, &options](TimeNs now) {
+          if (options.around_control) options.around_control(true);
+          fw.control(now);
+          fw.controlFinished(now, clock.now());
+          if (options.around_control) options.around_control(false);
+        };
+        break;
+      case TaskId::kSafety:
+        body = [&fw, &options](TimeNs now) {
+          if (options.around_safety) options.around_safety(true);
+          fw.safety(now);
+          if (options.around_safety) options.around_safety(false);
+        };
+        break;
+      case TaskId::kIo:
+        body = [&fw](TimeNs now) { fw.io(now); };
+        break;
+      case TaskId::kAnomaly:
+        body = [&fw](TimeNs now) { fw.anomaly(now); };
+        break;
+      case TaskId::kTelemetry:
+        body = [](TimeNs) {};
+        break;
+    }
+    scheduler.add(specOf(t), [timer, body, period = t.period_ns](TimeNs now) mutable {
+      timer.run(now, period, [&] { body(now); });
+    });
+  }
+
+  const TimeNs end_ns = options.duration_s > 0.0 ? static_cast<TimeNs>(options.duration_s * 1e9) : 0;
+  std::optional<TimeNs> done_at;
+  std::string why = "duration reached";
+  for (;;) {
+    scheduler.runUntil(clock.now() + 100'000'000);
+    if (stopRequested(options)) {
+      why = "stop requested";
+      break;
+    }
+    if (end_ns > 0 && clock.now() >= end_ns) break;
+    if (hw.scriptDone() && !done_at) done_at = clock.now();
+    if (done_at && clock.now() - *done_at >= static_cast<TimeNs>(options.linger_s * 1e9)) {
+      why = "simulated operator done";
+      break;
+    }
+  }
+  fw.io(clock.now());  // what is pending goes to the log first
+  shutDown(fw, devices, clock.now(), why);
+
+  RunReport report;
+  report.realtime = false;
+  report.firmware_s = static_cast<double>(clock.now()) / 1e9;
+  report.wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0).count();
+  for (const TaskEntry& t : table)
+    report.tasks.push_back(
+        {std::string(t.name), t.priority, false, stats[static_cast<std::size_t>(t.id)].snapshot().summary()});
+  finish(report, fw, &hw);
+  return report;
+}
+
+Expected<RunReport> runRealtime(const RobotConfig& config, const RunOptions& options) {
+  const auto wall0 = std::chrono::steady_clock::now();
+  RunReport report;
+  report.realtime = true;
+  const rtos::MemoryLockResult locked = rtos::lockMemory();
+  if (!locked.locked) report.notes.push_back("memory not locked: " + locked.message);
+  rtos::MonotonicClock clock;
+  std::unique_ptr<SimHardware> sim;
+  FirmwareDevices devices;
+  if (config.usesSimulation()) {
+    auto s = SimHardware::create(config, clock);
+    if (!s) return s.error();
+    sim = std::move(*s);
+    devices = sim->devices();
+  }
+  auto created = Firmware::create(config.firmware, devices);
+  if (!created) return created.error();
+  Firmware& fw = **created;
+  if (sim) sim->attach(fw);
+
+  const auto table = taskTable(config.firmware.tasks);
+  const rtos::ThreadPlacement placement{-1, 0, kPrefaultStackBytes};
+  const TimeNs epoch = clock.now() + 50'000'000;  // every task on one time grid
+  std::vector<std::unique_ptr<rtos::PeriodicTask>> periodic;
+  std::unique_ptr<rtos::TriggeredTask> anomaly;
+  std::vector<std::pair<std::string, const rtos::RtTaskStatus*>> statuses;
+  // The simulated world is not part of the firmware: an ordinary thread.
+  if (sim)
+    periodic.push_back(
+        std::make_unique<rtos::PeriodicTask>(rtos::PeriodicTaskSpec{"world", 0, kWorldPeriodNs, 0}, clock,
+                                             [&](TimeNs) { sim->step(clock.now()); }));
+  for (const TaskEntry& t : table) {
+    switch (t.id) {
+      case TaskId::kControl:
+        periodic.push_back(std::make_unique<rtos::PeriodicTask>(
+            specOf(t), clock,
+            [&](TimeNs release) {
+              if (options.around_control) options.around_control(true);
+              fw.control(release);
+              fw.controlFinished(release, clock.now());
+              if (options.around_control) options.around_control(false);
+            },
+            placement));
+        break;
+      case TaskId::kSafety:
+        periodic.push_back(std::make_unique<rtos::PeriodicTask>(
+            specOf(t), clock,
+            [&](TimeNs release) {
+              if (options.around_safety) options.around_safety(true);
+              fw.safety(release);
+              if (options.around_safety) options.around_safety(false);
+            },
+            placement));
+        break;
+      case TaskId::kIo:
+        periodic.push_back(std::make_unique<rtos::PeriodicTask>(
+            specOf(t), clock, [&](TimeNs now) { fw.io(now); }, placement));
+        break;
+      case TaskId::kAnomaly:
+        anomaly = std::make_unique<rtos::TriggeredTask>(
+            rtos::RtTaskConfig{std::string(t.name), t.priority, placement}, clock,
+            [&](TimeNs) { fw.anomaly(clock.now()); }, t.budget_ns);
+        break;
+      case TaskId::kTelemetry:
+        periodic.push_back(std::make_unique<rtos::PeriodicTask>(
+            specOf(t), clock, [](TimeNs) {}, placement));
+        break;
+    }
+  }
+  rtos::TriggeredTask* anomaly_task = anomaly.get();
+  fw.setAnomalyTrigger([anomaly_task] { anomaly_task->notify(); });
+
+  // Start the lowest first, so that no task runs before those it feeds.
+  const rtos::RtTaskStatus& anomaly_status = anomaly->start();
+  statuses.emplace_back("anomaly", &anomaly_status);
+  for (auto it = periodic.rbegin(); it != periodic.rend(); ++it)
+    statuses.emplace_back((*it)->spec().name, &(*it)->start(epoch));
+  bool fell_back_noted = false;
+  for (const auto& [name, st] : statuses)
+    if (st->fell_back && !fell_back_noted) {
+      report.notes.push_back("real-time priorities refused, ordinary scheduling: " + st->message);
+      fell_back_noted = true;
+    }
+  for (const auto& note : report.notes) spdlog::warn("{}", note);
+
+  const TimeNs start = clock.now();
+  std::optional<TimeNs> done_at;
+  std::string why = "duration reached";
+  for (;;) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    const TimeNs now = clock.now();
+    if (stopRequested(options)) {
+      why = "stop requested";
+      break;
+    }
+    if (options.duration_s > 0.0 && static_cast<double>(now - start) / 1e9 >= options.duration_s) break;
+    if (sim && sim->scriptDone() && !done_at) done_at = now;
+    if (done_at && now - *done_at >= static_cast<TimeNs>(options.linger_s * 1e9)) {
+      why = "simulated operator done";
+      break;
+    }
+  }
+  // Highest first: control stops commanding before the others go.
+  for (auto& p : periodic) p->requestStop();
+  anomaly->requestStop();
+  for (auto& p : periodic) p->join();
+  anomaly->join();
+  fw.io(clock.now());
+  shutDown(fw, devices, clock.now(), why);
+
+  report.firmware_s = static_cast<double>(clock.now() - start) / 1e9;
+  report.wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0).count();
+  for (const TaskEntry& t : table) {
+    if (t.id == TaskId::kAnomaly) {
+      report.tasks.push_back({std::string(t.name), t.priority, anomaly->status().realtime,
+                              anomaly->stats().snapshot().summary()});
+      continue;
+    }
+    for (const auto& p : periodic)
+      if (p->spec().name == t.name)
+        report.tasks.push_back(
+            {std::string(t.name), t.priority, p->status().realtime, p->stats().snapshot().summary()});
+  }
+  finish(report, fw, sim.get());
+  return report;
+}
+
+}  // namespace
+
+Expected<RunReport> runFirmware(const RobotConfig& config, const RunOptions& options) {
+  if (!config.usesSimulation() && !config.realtime)
+    return makeError(config.source.string() + ": [tasks] realtime = false is for simulation only");
+  if (!config.usesSimulation())
+    return makeError(config.source.string() +
+                     ": this build drives simulated devices only ([camera] and [base] "
+                     "backend = \"sim\")");
+  return config.realtime ? runRealtime(config, options) : runLockstep(config, options);
+}
+
+std::string formatRunStats(const RunReport& report) {
+  std::vector<std::pair<std::string, rtos::TaskStatsSummary>> rows;
+  std::string scheduling;
+  for (const TaskReport& t : report.tasks) {
+    rows.emplace_back(t.name, t.stats);
+    if (report.realtime)
+      scheduling += (scheduling.empty() ? "" : ", ") + t.name + " " +
+                    (t.realtime ? "FIFO " + std::to_string(t.priority) : std::string("OTHER"));
+  }
+  std::string out = rtos::formatStatsTable(rows);
+  if (!scheduling.empty()) out += "scheduling: " + scheduling + "\n";
+  return out;
+}
+
+}  // namespace vigil::app

@@ -1,0 +1,125 @@
+// `vigil run`'s runtime in lockstep against the simulated world: a
+// button-driven teach and patrol end to end (asserted from the event log and
+// the GPIO outputs), and no heap allocation in the control and safety task
+// bodies of the running firmware.
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "allocation_counter.hpp"
+#include "test_data.hpp"
+#include "vigil/app/robot_config.hpp"
+#include "vigil/app/runtime.hpp"
+
+namespace {
+
+using vigil::app::MissionState;
+using vigil::test::kOptimisedBuild;
+
+vigil::app::RobotConfig simConfig(const std::filesystem::path& dir, const std::string& world, bool realtime) {
+  std::filesystem::remove_all(dir);
+  std::filesystem::create_directories(dir);
+  const std::string text = "[robot]\nroute_file = \"" + (dir / "route.vgr").string() + "\"\nevents_dir = \"" +
+                           (dir / "events").string() +
+                           "\"\n[tasks]\nrealtime = " + (realtime ? "true" : "false") +
+                           "\n[sim]\nworld = \"" + world + "\"\nanomalies = \"all\"\n";
+  auto c =
+      vigil::app::parseRobotConfig(text, "test.toml", std::filesystem::path(VIGIL_SOURCE_DIR) / "config");
+  EXPECT_TRUE(c) << c.error().message;
+  return *c;
+}
+
+std::vector<nlohmann::json> events(const std::filesystem::path& log) {
+  std::vector<nlohmann::json> out;
+  std::ifstream in(log);
+  for (std::string line; std::getline(in, line);) out.push_back(nlohmann::json::parse(line));
+  return out;
+}
+
+TEST(Runtime, ButtonDrivenTeachAndPatrolWithAlarmsAndNoAllocationInTheLoop) {
+  if (!kOptimisedBuild) GTEST_SKIP() << "closed-loop patrols run in the release build (make test-release)";
+  const auto dir = vigil::test::scratchDir("runtime_lab");
+  const auto config = simConfig(dir, "lab", false);
+
+  // Allocations per control / safety body, by the mission state it ran in.
+  std::uint64_t control_bodies = 0, control_allocating = 0, safety_bodies = 0, safety_allocating = 0;
+  std::map<std::string, std::uint64_t> allocating_in;
+  std::optional<vigil::test::AllocationScope> scope;
+  vigil::app::RunOptions options;
+  options.around_control = [&](bool before) {
+    if (before) {
+      scope.emplace();
+      return;
+    }
+    const auto n = scope->count();
+    scope.reset();
+    ++control_bodies;
+    if (n > 0) ++control_allocating;
+  };
+  options.around_safety = [&](bool before) {
+    if (before) {
+      scope.emplace();
+      return;
+    }
+    const auto n = scope->count();
+    scope.reset();
+    ++safety_bodies;
+    if (n > 0) ++safety_allocating;
+  };
+  auto report = vigil::app::runFirmware(config, options);
+  ASSERT_TRUE(report) << report.error().message;
+  for (const auto& t : report->transitions) std::printf("  %s\n", t.c_str());
+
+  // The simulated operator did it all with the buttons.
+  EXPECT_EQ(report->operator_phase, "done") << (report->notes.empty() ? "" : report->notes.back());
+  EXPECT_TRUE(report->route_completed);
+  EXPECT_EQ(report->final_state, MissionState::kIdle);
+  std::vector<std::string> flow;
+  int alarms_raised = 0, resets = 0;
+  std::string last_kind;
+  for (const auto& e : events(report->event_log)) {
+    last_kind = e["kind"];
+    if (e["kind"] == "alarm") {
+      EXPECT_TRUE(
+          std::filesystem::exists(report->event_log.parent_path() / e["snapshot"].get<std::string>()));
+      continue;
+    }
+    if (e["kind"] != "transition") continue;
+    const std::string step = e["from"].get<std::string>() + ">" + e["to"].get<std::string>() + " (" +
+                             e["cause"].get<std::string>() + ")";
+    if (step == "PATROL>ALARM (anomaly alarm)") ++alarms_raised;
+    if (step == "ALARM>PATROL (reset button)") ++resets;
+    if (flow.empty() || flow.back() != step) flow.push_back(step);
+  }
+  EXPECT_EQ(last_kind, "shutdown");
+  ASSERT_GE(flow.size(), 5u);
+  EXPECT_EQ(flow[0], "IDLE>TEACH (teach button)");
+  EXPECT_EQ(flow[1], "TEACH>IDLE (route saved)");
+  EXPECT_EQ(flow[2], "IDLE>PATROL (patrol button)");
+  EXPECT_EQ(flow.back(), "PATROL>IDLE (end of route)");
+  EXPECT_GE(alarms_raised, 1) << "the suitcase and the person are in the patrol";
+  EXPECT_EQ(resets, alarms_raised) << "the operator resets each alarm";
+  // Lamp and siren once per alarm, everything off at the end.
+  EXPECT_EQ(report->outputs.at("siren").activations, alarms_raised);
+  EXPECT_EQ(report->outputs.at("alarm_lamp").activations, alarms_raised);
+  for (const auto& [line, use] : report->outputs) EXPECT_FALSE(use.on_at_end) << line;
+
+  // No heap in the loop: every control and safety body of the whole run
+  // (teach, patrol, alarms) after the first second.
+  std::printf(
+      "control bodies %llu (%llu allocating), safety bodies %llu (%llu allocating)\n",
+      static_cast<unsigned long long>(control_bodies), static_cast<unsigned long long>(control_allocating),
+      static_cast<unsigned long long>(safety_bodies), static_cast<unsigned long long>(safety_allocating));
+  EXPECT_GE(control_bodies, 1000u);
+  EXPECT_EQ(control_allocating, 0u);
+  EXPECT_EQ(safety_allocating, 0u);
+}
+
+}  // namespace
