@@ -2,7 +2,7 @@
 #   make demo   install what is missing, build, run the main job
 #   make test   install what is missing, build, run all tests
 #   make bench  run the benchmarks, JSON into build/bench/
-.PHONY: all deps demo test test-dev test-release bench sim-eval anomaly-eval release dev format tidy clean
+.PHONY: all deps demo test test-dev test-release test-tsan bench sim-eval anomaly-eval realtime-check release dev format tidy clean
 
 JOBS ?= $(shell nproc)
 CTEST_ARGS ?= --output-on-failure -j$(JOBS)
@@ -28,14 +28,22 @@ demo: release
 	build/release/app/vigil demo --out build/demo
 
 # Every test twice: under AddressSanitizer + UndefinedBehaviorSanitizer
-# (debug) and optimised as shipped (release).
-test: test-dev test-release
+# (debug) and optimised as shipped (release); the real-time primitives and
+# the firmware on threads a third time under ThreadSanitizer.
+test: test-dev test-release test-tsan
 
 test-dev: dev
 	ctest --test-dir build/dev $(CTEST_ARGS)
 
 test-release: release
 	ctest --test-dir build/release $(CTEST_ARGS)
+
+build/tsan/build.ninja: CMakeLists.txt CMakePresets.json | deps
+	cmake --preset tsan
+
+test-tsan: deps build/tsan/build.ninja
+	cmake --build --preset tsan -j$(JOBS) --target vigil_thread_tests
+	ctest --preset tsan -j$(JOBS)
 
 # Both benchmarks write JSON; each binary measures ours against its baseline
 # in the same run (docs/performance.md explains the figures).
@@ -60,6 +68,11 @@ sim-eval: release
 # Markdown in build/anomaly-eval/anomaly-eval.md, the chart in fig10.png.
 anomaly-eval: release
 	build/release/app/vigil anomaly-eval --out build/anomaly-eval --seeds 3
+
+# The firmware in real time for 120 s against the simulated world, with
+# cyclictest beside it (per-task jitter, compute time, deadline misses).
+realtime-check: release
+	scripts/realtime-check 120
 
 format:
 	git ls-files '*.cpp' '*.hpp' | xargs clang-format -i

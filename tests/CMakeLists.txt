@@ -15,8 +15,14 @@ target_compile_definitions(vigil_test_support INTERFACE
 
 # One executable per area: tests/unit/test_<area>.cpp.
 file(GLOB VIGIL_UNIT_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/unit/test_*.cpp)
+# The tests the ThreadSanitizer build runs (labels rtos and threads): one
+# target to build them all, `cmake --build --preset tsan --target vigil_thread_tests`.
+add_custom_target(vigil_thread_tests)
 foreach(test_source IN LISTS VIGIL_UNIT_TESTS)
   get_filename_component(test_name ${test_source} NAME_WE)
+  if(test_name MATCHES "^test_(rtos|threaded)_")
+    add_dependencies(vigil_thread_tests ${test_name})
+  endif()
   add_executable(${test_name} ${test_source})
   set(test_label unit)
   if(test_name MATCHES "^test_rtos_")
@@ -28,6 +34,10 @@ foreach(test_source IN LISTS VIGIL_UNIT_TESTS)
   else()
     target_link_libraries(${test_name} PRIVATE vigil_app vigil_test_support GTest::gtest GTest::gtest_main)
     add_dependencies(${test_name} vigil)
+    # The firmware's tasks on threads: also run under ThreadSanitizer.
+    if(test_name MATCHES "^test_threaded_")
+      set(test_label threads)
+    endif()
   endif()
   vigil_target_warnings(${test_name})
   gtest_discover_tests(${test_name} DISCOVERY_MODE PRE_TEST

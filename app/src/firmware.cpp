@@ -5,6 +5,8 @@
 #include <string>
 #include <utility>
 
+#include <spdlog/spdlog.h>
+
 #include "vigil/app/alarm_snapshot.hpp"
 #include "vigil/app/image_io.hpp"
 
@@ -147,10 +149,12 @@ void Firmware::raiseFault(Fault fault, const MissionDetail& why, std::int64_t no
 
 void Firmware::controlFinished(std::int64_t release_ns, std::int64_t finished_ns) {
   const std::int64_t period = periodNs(params_.tasks.control_hz);
-  if (finished_ns > release_ns + period)
+  if (finished_ns > release_ns + period) {
     control_misses_in_row_.fetch_add(1, std::memory_order_relaxed);
-  else
+    control_misses_total_.fetch_add(1, std::memory_order_relaxed);
+  } else {
     control_misses_in_row_.store(0, std::memory_order_relaxed);
+  }
 }
 
 void Firmware::stopBase(std::int64_t now_ns, bool from_control) {
@@ -193,16 +197,8 @@ void Firmware::control(std::int64_t now_ns) {
       // its confidence is back and the patrol button may resume.
       if (const MissionState i = interrupted_.load(std::memory_order_relaxed);
           i == MissionState::kPatrol || i == MissionState::kAlarm)
-        if (navigator_ && route_valid_.load(std::memory_order_acquire)) {
-          dsp::OdometryDelta delta{};
-          if (have_odometry && have_last_odometry_) {
-            delta.distance_m = signedDistance(last_odometry_, odometry);
-            delta.heading_rad = odometry.heading_rad - last_odometry_.heading_rad;
-          }
-          const dsp::NavigationState& nav = navigator_->step(frame_.image, delta, spectra_);
-          status_.navigation = nav;
-          trackConfidence(nav, now_ns);
-        }
+        if (navigator_ && route_valid_.load(std::memory_order_acquire))
+          stepNavigator(now_ns, odometry, have_odometry);
       break;
     case MissionState::kIdle:
       stopBase(now_ns);
@@ -269,7 +265,9 @@ void Firmware::controlTeach(std::int64_t now_ns, const drivers::BaseOdometry& od
   status_.references_taught = static_cast<int>(teach_index_);
 }
 
-void Firmware::controlPatrol(std::int64_t now_ns, const drivers::BaseOdometry& odometry, bool have_odometry) {
+const dsp::NavigationState& Firmware::stepNavigator(std::int64_t now_ns,
+                                                    const drivers::BaseOdometry& odometry,
+                                                    bool have_odometry) {
   dsp::OdometryDelta delta{};
   if (have_odometry && have_last_odometry_) {
     delta.distance_m = signedDistance(last_odometry_, odometry);
@@ -278,6 +276,11 @@ void Firmware::controlPatrol(std::int64_t now_ns, const drivers::BaseOdometry& o
   const dsp::NavigationState& nav = navigator_->step(frame_.image, delta, spectra_);
   status_.navigation = nav;
   trackConfidence(nav, now_ns);
+  return nav;
+}
+
+void Firmware::controlPatrol(std::int64_t now_ns, const drivers::BaseOdometry& odometry, bool have_odometry) {
+  const dsp::NavigationState& nav = stepNavigator(now_ns, odometry, have_odometry);
   if (nav.end_of_route) {
     stopBase(now_ns);
     MissionDetail at;
@@ -501,12 +504,30 @@ void Firmware::io(std::int64_t now_ns) {
   }
   writeAlarms();
   writeTransitions();
+  logLoopCounters(now_ns);
   if (refusal_pending_) {
     refusal_pending_ = false;
     event_log_.note(now_ns, "refused", refusal_.view());
     refusal_blink_until_ns_ = now_ns + 2'000'000'000;
   }
   driveOutputs(now_ns);
+}
+
+void Firmware::logLoopCounters(std::int64_t now_ns) {
+  // The loop paths never log; what they count is logged from here, at most
+  // once per kCounterLogPeriodNs and only when it changed.
+  if (now_ns < next_counter_log_ns_) return;
+  next_counter_log_ns_ = now_ns + kCounterLogPeriodNs;
+  const std::uint64_t dropped = anomaly_frames_dropped_.load(std::memory_order_relaxed);
+  const std::uint64_t misses = control_misses_total_.load(std::memory_order_relaxed);
+  if (dropped != logged_frames_dropped_)
+    spdlog::info("anomaly task: {} frame(s) dropped while busy in the last {} s",
+                 dropped - logged_frames_dropped_, kCounterLogPeriodNs / 1'000'000'000);
+  if (misses != logged_control_misses_)
+    spdlog::warn("control task: {} deadline miss(es) in the last {} s", misses - logged_control_misses_,
+                 kCounterLogPeriodNs / 1'000'000'000);
+  logged_frames_dropped_ = dropped;
+  logged_control_misses_ = misses;
 }
 
 void Firmware::writeTransitions() {
@@ -520,7 +541,12 @@ void Firmware::writeTransitions() {
         pending[n++] = transitions_[transitions_logged_++];
     }
     if (n == 0) return;
-    for (std::size_t i = 0; i < n; ++i) event_log_.transition(pending[i]);
+    for (std::size_t i = 0; i < n; ++i) {
+      const MissionTransition& t = pending[i];
+      event_log_.transition(t);
+      spdlog::info("{} -> {} ({}{}{})", toString(t.from), toString(t.to), toString(t.cause),
+                   t.detail.view().empty() ? "" : ": ", t.detail.view());
+    }
   }
 }
 
@@ -595,7 +621,13 @@ void Firmware::anomaly(std::int64_t now_ns) {
     return;
   }
   if (!in.full.load(std::memory_order_acquire)) return;
+  // The route (loaded by the io task before PATROL is entered) is read only
+  // once the state says PATROL or ALARM: that acquire is what orders it.
   const MissionState mission_state = state();
+  if (mission_state != MissionState::kPatrol && mission_state != MissionState::kAlarm) {
+    in.full.store(false, std::memory_order_release);
+    return;
+  }
   const int n = static_cast<int>(colour_refs_.size());
   const dsp::NavigationState& nav = in.nav;
   // The reference nearer to the estimate is the one compared (§4); the other
@@ -603,8 +635,7 @@ void Firmware::anomaly(std::int64_t now_ns) {
   const bool front_nearer = nav.bracket_fraction >= 0.5;
   const int matched = front_nearer ? nav.bracket_front : nav.bracket_behind;
   int other = front_nearer ? nav.bracket_behind : nav.bracket_front;
-  if (!route_ || (mission_state != MissionState::kPatrol && mission_state != MissionState::kAlarm) ||
-      matched < 0 || matched >= n) {
+  if (!route_ || matched < 0 || matched >= n) {
     in.full.store(false, std::memory_order_release);
     return;
   }

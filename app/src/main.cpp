@@ -3,10 +3,16 @@
 #include <vector>
 
 #include <CLI/CLI.hpp>
+#include <spdlog/sinks/stdout_color_sinks.h>
+#include <spdlog/spdlog.h>
 
 #include "vigil/app/cli.hpp"
 
 int main(int argc, char** argv) {
+  // The log goes to stderr (journald keeps it on a robot); the tools print
+  // their results on stdout and log only warnings. `vigil run` logs more.
+  spdlog::set_default_logger(spdlog::stderr_color_mt("vigil"));
+  spdlog::set_level(spdlog::level::warn);
   CLI::App app{"Vigil: patrol-robot firmware (panoramic teach-and-repeat, anomaly alarms)", "vigil"};
   app.set_version_flag("--version", std::string("vigil ") + VIGIL_VERSION);
   app.require_subcommand(1);

@@ -41,7 +41,8 @@ std::string tomlString(std::string_view s) {
 
 namespace {
 
-Expected<RobotConfig> parse(std::string_view toml_text, std::string_view source_name, const fs::path& base_dir) {
+Expected<RobotConfig> parse(std::string_view toml_text, std::string_view source_name,
+                            const fs::path& base_dir) {
   auto parsed = detail::parseToml(toml_text, source_name);
   if (!parsed) return parsed.error();
   const toml::table& root = *parsed;
@@ -122,7 +123,8 @@ Expected<RobotConfig> parse(std::string_view toml_text, std::string_view source_
     method_override = rd.string(*anomaly, "anomaly", "method", "");
   }
   if (const auto* t = rd.table(root, "", "sim", false)) {
-    rd.checkKeys(*t, "sim", {"world", "seed", "anomalies", "lighting", "operator", "operator_reset_s"});
+    rd.checkKeys(*t, "sim",
+                 {"world", "seed", "anomalies", "lighting", "operator", "operator_reset_s", "route"});
     SimWorldConfig& s = c.sim;
     s.world = rd.string(*t, "sim", "world", s.world);
     s.seed = static_cast<std::uint64_t>(rd.integer(*t, "sim", "seed", 0, static_cast<int>(s.seed)));
@@ -130,6 +132,18 @@ Expected<RobotConfig> parse(std::string_view toml_text, std::string_view source_
     s.lighting = rd.choice(*t, "sim", "lighting", s.lighting, {"none", "dim", "lamp-off"});
     s.operator_script = rd.choice(*t, "sim", "operator", s.operator_script, {"teach-then-patrol", "none"});
     s.operator_reset_s = rd.numberIn(*t, "sim", "operator_reset_s", s.operator_reset_s, -1.0, 3600.0);
+    if (const toml::node* route = t->get("route")) {
+      const toml::array* points = route->as_array();
+      bool ok = points != nullptr && points->size() >= 2;
+      for (std::size_t i = 0; ok && i < points->size(); ++i) {
+        const toml::array* p = (*points)[i].as_array();
+        ok = p != nullptr && p->size() == 2 && (*p)[0].is_number() && (*p)[1].is_number();
+        if (ok)
+          s.route.push_back({(*p)[0].value<double>().value_or(0.0), (*p)[1].value<double>().value_or(0.0)});
+      }
+      if (!ok)
+        rd.fail(route->source(), "'sim.route' must be [[x, y], ...] with at least two points (metres)");
+    }
   }
   if (rd.failed()) return rd.error();
 
@@ -201,12 +215,15 @@ std::string formatRobotConfig(const RobotConfig& c) {
     << "\nsafety_hz = " << formatDouble(fw.tasks.safety_hz) << "\nio_hz = " << formatDouble(fw.tasks.io_hz)
     << "\ntelemetry_hz = " << formatDouble(fw.tasks.telemetry_hz) << "\nrealtime = " << b(c.realtime)
     << "\n\n";
-  o << "[camera]\nbackend = " << tomlString(c.camera.backend) << "\nfile = " << tomlString(c.camera_file.string())
-    << "\ndevice = " << tomlString(c.camera.device) << "\n\n";
-  o << "[base]\nbackend = " << tomlString(c.base.backend) << "\ndevice = " << tomlString(c.base.device) << "\n\n";
-  o << "[joystick]\nbackend = " << tomlString(c.joystick.backend) << "\ndevice = " << tomlString(c.joystick.device)
+  o << "[camera]\nbackend = " << tomlString(c.camera.backend)
+    << "\nfile = " << tomlString(c.camera_file.string()) << "\ndevice = " << tomlString(c.camera.device)
     << "\n\n";
-  o << "[gpio]\nbackend = " << tomlString(c.gpio.backend) << "\ndevice = " << tomlString(c.gpio.device) << "\n\n";
+  o << "[base]\nbackend = " << tomlString(c.base.backend) << "\ndevice = " << tomlString(c.base.device)
+    << "\n\n";
+  o << "[joystick]\nbackend = " << tomlString(c.joystick.backend)
+    << "\ndevice = " << tomlString(c.joystick.device) << "\n\n";
+  o << "[gpio]\nbackend = " << tomlString(c.gpio.backend) << "\ndevice = " << tomlString(c.gpio.device)
+    << "\n\n";
   const SafetyParams& s = fw.safety;
   o << "[safety]\ncamera_timeout_ms = " << formatDouble(nsToMs(s.camera_timeout_ns))
     << "\nbase_timeout_ms = " << formatDouble(nsToMs(s.base_timeout_ns))
@@ -223,6 +240,13 @@ std::string formatRobotConfig(const RobotConfig& c) {
     << "\nanomalies = " << tomlString(c.sim.anomalies) << "\nlighting = " << tomlString(c.sim.lighting)
     << "\noperator = " << tomlString(c.sim.operator_script)
     << "\noperator_reset_s = " << formatDouble(c.sim.operator_reset_s) << "\n";
+  if (!c.sim.route.empty()) {
+    o << "route = [";
+    for (std::size_t i = 0; i < c.sim.route.size(); ++i)
+      o << (i > 0 ? ", " : "") << "[" << formatDouble(c.sim.route[i][0]) << ", "
+        << formatDouble(c.sim.route[i][1]) << "]";
+    o << "]\n";
+  }
   return o.str();
 }
 

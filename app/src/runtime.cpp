@@ -8,6 +8,7 @@
 #include <utility>
 
 #include <spdlog/spdlog.h>
+#include <opencv2/core.hpp>
 
 #include "vigil/app/firmware.hpp"
 #include "vigil/app/sim_hardware.hpp"
@@ -23,6 +24,7 @@ namespace {
 using rtos::TimeNs;
 constexpr TimeNs kWorldPeriodNs = 10'000'000;  // the simulated world's physics step
 constexpr std::size_t kPrefaultStackBytes = 256 * 1024;
+constexpr TimeNs kStatsLogPeriodNs = 60'000'000'000;
 
 rtos::PeriodicTaskSpec specOf(const TaskEntry& t) {
   return {std::string(t.name), t.priority, t.period_ns, t.phase_ns};
@@ -228,8 +230,22 @@ Expected<RunReport> runRealtime(const RobotConfig& config, const RunOptions& opt
             [&](TimeNs) { fw.anomaly(clock.now()); }, t.budget_ns);
         break;
       case TaskId::kTelemetry:
+        // The statistics, readable while the tasks run: a line per minute in
+        // the log (the lowest priority reads them, as TaskStats asks).
         periodic.push_back(std::make_unique<rtos::PeriodicTask>(
-            specOf(t), clock, [](TimeNs) {}, placement));
+            specOf(t), clock,
+            [&periodic, &clock, next = clock.now() + kStatsLogPeriodNs](TimeNs) mutable {
+              if (clock.now() < next) return;
+              next += kStatsLogPeriodNs;
+              for (const auto& task : periodic) {
+                if (task->spec().name != "control" && task->spec().name != "safety") continue;
+                const auto st = task->stats().snapshot().summary();
+                spdlog::info("{}: {} releases, {} deadline misses, jitter p99 {} us, compute p99 {} us",
+                             task->spec().name, st.releases, st.deadline_misses, st.jitter_p99_ns / 1000,
+                             st.compute_p99_ns / 1000);
+              }
+            },
+            placement));
         break;
     }
   }
@@ -294,6 +310,10 @@ Expected<RunReport> runRealtime(const RobotConfig& config, const RunOptions& opt
 }  // namespace
 
 Expected<RunReport> runFirmware(const RobotConfig& config, const RunOptions& options) {
+  // OpenCV's own worker threads would run the control task's image work at
+  // their priority, not the task's (a priority inversion), and make a
+  // lockstep run depend on the machine: every task computes on its thread.
+  cv::setNumThreads(1);
   if (!config.usesSimulation() && !config.realtime)
     return makeError(config.source.string() + ": [tasks] realtime = false is for simulation only");
   if (!config.usesSimulation())

@@ -118,6 +118,10 @@ Expected<std::unique_ptr<SimHardware>> SimHardware::create(const RobotConfig& co
                                                            const rtos::Clock& clock) {
   auto world = drivers::sim::loadWorld(config.sim.world_file);
   if (!world) return makeError(world.error().message);
+  if (!config.sim.route.empty()) {
+    world->route_waypoints.clear();
+    for (const auto& p : config.sim.route) world->route_waypoints.push_back({p[0], p[1]});
+  }
   if (world->route_waypoints.size() < 2)
     return makeError(config.sim.world_file.string() + ": route has fewer than 2 waypoints");
   if (!std::holds_alternative<dsp::CatadioptricModel>(config.firmware.camera.model))

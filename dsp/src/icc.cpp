@@ -24,8 +24,11 @@ double angularDistanceDeg(int column, int width, double centre_deg) {
 // acc += conj(R) . M over one row, split re/im (conj already stored in R).
 // This loop is half the ICC time and memory-bound on the reference spectra
 // (docs/performance.md): compiled once more for AVX2+FMA on x86-64 and
-// chosen at run time, so the binary still runs on any x86-64.
-#if defined(__x86_64__) && !defined(__clang__) && !defined(__SANITIZE_ADDRESS__)
+// chosen at run time, so the binary still runs on any x86-64. Not under the
+// sanitizers: the ifunc resolver runs before their runtime is up, and
+// instrumented it crashes the program at load time (ThreadSanitizer).
+#if defined(__x86_64__) && !defined(__clang__) && !defined(__SANITIZE_ADDRESS__) && \
+    !defined(__SANITIZE_THREAD__)
 __attribute__((target_clones("arch=x86-64-v3", "default")))
 #endif
 void multiplyAccumulate(const float* __restrict r_re, const float* __restrict r_im,

@@ -71,14 +71,20 @@ TEST(Mission, LoopPatrolRestartsAtTheEnd) {
   EXPECT_EQ(t->to, MissionState::kPatrol);
 }
 
+// A state machine brought into `start` by its own inputs.
+MissionStateMachine machineIn(MissionState start) {
+  MissionStateMachine m;
+  if (start == MissionState::kTeach) m.handle(MissionInput::kTeachButton, 0, false);
+  if (start == MissionState::kPatrol || start == MissionState::kAlarm)
+    m.handle(MissionInput::kPatrolButton, 0, true);
+  if (start == MissionState::kAlarm) m.handle(MissionInput::kAnomalyAlarm, 0, true);
+  return m;
+}
+
 TEST(Mission, FaultStopsFromAnyStateAndNeedsAButtonAfterItClears) {
   for (MissionState start :
        {MissionState::kIdle, MissionState::kTeach, MissionState::kPatrol, MissionState::kAlarm}) {
-    MissionStateMachine m;
-    if (start == MissionState::kTeach) m.handle(MissionInput::kTeachButton, 0, false);
-    if (start == MissionState::kPatrol || start == MissionState::kAlarm)
-      m.handle(MissionInput::kPatrolButton, 0, true);
-    if (start == MissionState::kAlarm) m.handle(MissionInput::kAnomalyAlarm, 0, true);
+    MissionStateMachine m = machineIn(start);
     ASSERT_EQ(m.state(), start);
     auto t = m.handle(MissionInput::kFault, 10, true, MissionDetail::of("camera silent 212 ms"));
     ASSERT_TRUE(t);
@@ -102,11 +108,7 @@ TEST(Mission, FaultStopsFromAnyStateAndNeedsAButtonAfterItClears) {
 TEST(Mission, PatrolButtonResumesOnlyAnInterruptedPatrol) {
   for (MissionState start :
        {MissionState::kIdle, MissionState::kTeach, MissionState::kPatrol, MissionState::kAlarm}) {
-    MissionStateMachine m;
-    if (start == MissionState::kTeach) m.handle(MissionInput::kTeachButton, 0, false);
-    if (start == MissionState::kPatrol || start == MissionState::kAlarm)
-      m.handle(MissionInput::kPatrolButton, 0, true);
-    if (start == MissionState::kAlarm) m.handle(MissionInput::kAnomalyAlarm, 0, true);
+    MissionStateMachine m = machineIn(start);
     m.handle(MissionInput::kFault, 10, true, MissionDetail::of("localisation lost"));
     EXPECT_EQ(m.interrupted(), start);
     m.handle(MissionInput::kFaultCleared, 11, true);

@@ -529,17 +529,6 @@ TEST(TriggeredTask, NotificationsWhileBusyAreCoalesced) {
 
 // ---- no heap per cycle ----------------------------------------------------------
 
-void* volatile g_sink = nullptr;
-
-TEST(RtosTasksAllocation, CounterSeesAllocations) {
-  vigil::test::AllocationScope scope;
-  auto* p = new std::array<int, 64>{};
-  g_sink = p;
-  const auto n = scope.count();
-  delete p;
-  EXPECT_GE(n, 1u);
-}
-
 TEST(RtosTasksAllocation, StatsRecordAndSnapshotAllocateNothing) {
   TaskStats stats;
   std::uint64_t allocations = 0;

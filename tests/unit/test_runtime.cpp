@@ -4,9 +4,11 @@
 // bodies of the running firmware.
 #include <gtest/gtest.h>
 
+#include <sys/wait.h>
+
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
-#include <map>
 #include <optional>
 #include <string>
 #include <vector>
@@ -14,6 +16,7 @@
 #include <nlohmann/json.hpp>
 
 #include "allocation_counter.hpp"
+#include "cli_runner.hpp"
 #include "test_data.hpp"
 #include "vigil/app/robot_config.hpp"
 #include "vigil/app/runtime.hpp"
@@ -36,6 +39,23 @@ vigil::app::RobotConfig simConfig(const std::filesystem::path& dir, const std::s
   return *c;
 }
 
+// Counts the bodies, and those that allocated, around which it is called.
+struct BodyAllocations {
+  std::uint64_t bodies = 0;
+  std::uint64_t allocating = 0;
+  std::optional<vigil::test::AllocationScope> scope;
+  void around(bool before) {
+    if (before) {
+      scope.emplace();
+      return;
+    }
+    const auto n = scope->count();
+    scope.reset();
+    ++bodies;
+    if (n > 0) ++allocating;
+  }
+};
+
 std::vector<nlohmann::json> events(const std::filesystem::path& log) {
   std::vector<nlohmann::json> out;
   std::ifstream in(log);
@@ -48,31 +68,11 @@ TEST(Runtime, ButtonDrivenTeachAndPatrolWithAlarmsAndNoAllocationInTheLoop) {
   const auto dir = vigil::test::scratchDir("runtime_lab");
   const auto config = simConfig(dir, "lab", false);
 
-  // Allocations per control / safety body, by the mission state it ran in.
-  std::uint64_t control_bodies = 0, control_allocating = 0, safety_bodies = 0, safety_allocating = 0;
-  std::map<std::string, std::uint64_t> allocating_in;
-  std::optional<vigil::test::AllocationScope> scope;
+  // Allocations per control and per safety body.
+  BodyAllocations control, safety;
   vigil::app::RunOptions options;
-  options.around_control = [&](bool before) {
-    if (before) {
-      scope.emplace();
-      return;
-    }
-    const auto n = scope->count();
-    scope.reset();
-    ++control_bodies;
-    if (n > 0) ++control_allocating;
-  };
-  options.around_safety = [&](bool before) {
-    if (before) {
-      scope.emplace();
-      return;
-    }
-    const auto n = scope->count();
-    scope.reset();
-    ++safety_bodies;
-    if (n > 0) ++safety_allocating;
-  };
+  options.around_control = [&](bool before) { control.around(before); };
+  options.around_safety = [&](bool before) { safety.around(before); };
   auto report = vigil::app::runFirmware(config, options);
   ASSERT_TRUE(report) << report.error().message;
   for (const auto& t : report->transitions) std::printf("  %s\n", t.c_str());
@@ -112,14 +112,33 @@ TEST(Runtime, ButtonDrivenTeachAndPatrolWithAlarmsAndNoAllocationInTheLoop) {
   for (const auto& [line, use] : report->outputs) EXPECT_FALSE(use.on_at_end) << line;
 
   // No heap in the loop: every control and safety body of the whole run
-  // (teach, patrol, alarms) after the first second.
+  // (teach, patrol, alarms), from the first.
   std::printf(
       "control bodies %llu (%llu allocating), safety bodies %llu (%llu allocating)\n",
-      static_cast<unsigned long long>(control_bodies), static_cast<unsigned long long>(control_allocating),
-      static_cast<unsigned long long>(safety_bodies), static_cast<unsigned long long>(safety_allocating));
-  EXPECT_GE(control_bodies, 1000u);
-  EXPECT_EQ(control_allocating, 0u);
-  EXPECT_EQ(safety_allocating, 0u);
+      static_cast<unsigned long long>(control.bodies), static_cast<unsigned long long>(control.allocating),
+      static_cast<unsigned long long>(safety.bodies), static_cast<unsigned long long>(safety.allocating));
+  EXPECT_GE(control.bodies, 1000u);
+  EXPECT_EQ(control.allocating, 0u);
+  EXPECT_EQ(safety.allocating, 0u);
+}
+
+TEST(Runtime, SigtermStopsInOrder) {
+  // `vigil run` as the service manager stops it: SIGTERM after 3 s.
+  const auto dir = vigil::test::scratchDir("runtime_sigterm");
+  const auto config = simConfig(dir, "lab", true);
+  std::ofstream(dir / "robot.toml") << vigil::app::formatRobotConfig(config);
+  const std::string cmd = "timeout --preserve-status -s TERM 3 '" + std::string(VIGIL_BINARY) +
+                          "' run --config '" + (dir / "robot.toml").string() + "' > '" +
+                          (dir / "out.txt").string() + "' 2>&1";
+  const int status = std::system(cmd.c_str());
+  ASSERT_TRUE(WIFEXITED(status));
+  EXPECT_EQ(WEXITSTATUS(status), 0) << vigil::test::slurp(dir / "out.txt");
+  const auto log = events(dir / "events" / "events.jsonl");
+  ASSERT_FALSE(log.empty());
+  EXPECT_EQ(log.back()["kind"], "shutdown");
+  EXPECT_EQ(log.back()["detail"], "stop requested");
+  const std::string out = vigil::test::slurp(dir / "out.txt");
+  EXPECT_NE(out.find("final state"), std::string::npos) << out;
 }
 
 }  // namespace

@@ -11,6 +11,7 @@
 #include <memory>
 #include <string>
 
+#include <spdlog/spdlog.h>
 #include <nlohmann/json.hpp>
 
 #include "vigil/app/cli.hpp"
@@ -71,6 +72,7 @@ int runCli(const RunCliOptions& opt) {
   if (opt.duration_s < 0.0) return badInput(kName, "--duration must be >= 0");
   auto config = loadRobotConfig(opt.config);
   if (!config) return badInput(kName, config.error().message);
+  spdlog::set_level(spdlog::level::info);  // transitions, faults, counters: the robot's log
   std::signal(SIGINT, onStopSignal);
   std::signal(SIGTERM, onStopSignal);
   RunOptions run;
@@ -88,6 +90,9 @@ int runCli(const RunCliOptions& opt) {
   if (!r.operator_phase.empty()) std::cout << ", simulated operator " << r.operator_phase;
   std::cout << "\n  event log " << r.event_log.string() << "\n";
   if (opt.stats) std::cout << formatRunStats(r);
+  // The statistics are kept with the events: what the tasks did this run.
+  if (!r.event_log.empty())
+    std::ofstream(r.event_log.parent_path() / "run-report.json") << toJson(r).dump(2) << "\n";
   if (!opt.json.empty()) {
     std::ofstream out(opt.json);
     out << toJson(r).dump(2) << "\n";

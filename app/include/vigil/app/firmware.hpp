@@ -222,7 +222,11 @@ class Firmware {
   bool faultActive() const;
   void raiseFault(Fault fault, const MissionDetail& why, std::int64_t now_ns);
   void trackConfidence(const dsp::NavigationState& nav, std::int64_t now_ns);
+  // Odometry since the last frame -> navigation step -> status, confidence.
+  const dsp::NavigationState& stepNavigator(std::int64_t now_ns, const drivers::BaseOdometry& odometry,
+                                            bool have_odometry);
   void writeTransitions();
+  void logLoopCounters(std::int64_t now_ns);
   // from_control: also record the zero command in the control status.
   void stopBase(std::int64_t now_ns, bool from_control = true);
   void controlTeach(std::int64_t now_ns, const drivers::BaseOdometry& odometry, bool have_odometry);
@@ -256,6 +260,11 @@ class Firmware {
   // are different threads).
   std::atomic<std::int64_t> last_frame_atomic_ns_{-1};  // capture time of the last frame, -1 none
   std::atomic<int> control_misses_in_row_{0};
+  std::atomic<std::uint64_t> control_misses_total_{0};
+  static constexpr std::int64_t kCounterLogPeriodNs = 5'000'000'000;
+  std::int64_t next_counter_log_ns_ = 0;  // io task
+  std::uint64_t logged_frames_dropped_ = 0;
+  std::uint64_t logged_control_misses_ = 0;
   std::atomic<std::int64_t> deadman_dropped_ns_{-1};  // when the operator let go mid-drive
   std::atomic<std::int64_t> low_confidence_since_ns_{-1};
   std::atomic<bool> localised_{true};  // confidence above the floor at the last step

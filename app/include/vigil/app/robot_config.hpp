@@ -26,10 +26,12 @@
 //               buttons and drives the pad; "none"), operator_reset_s
 // The hardware backends (serial and CAN bases, libgpiod, evdev, V4L2) are
 // added by the drivers; a backend this build does not have is an error.
+#include <array>
 #include <cstdint>
 #include <filesystem>
 #include <string>
 #include <string_view>
+#include <vector>
 
 #include "vigil/app/firmware.hpp"
 #include "vigil/dsp/expected.hpp"
@@ -49,6 +51,10 @@ struct SimWorldConfig {
   std::string lighting = "none";
   std::string operator_script = "teach-then-patrol";
   double operator_reset_s = 3.0;
+  // The route the operator teaches, replacing the world's ([[x, y], ...] in
+  // metres; at least two points): the world is the building, the route is
+  // where this robot is sent.
+  std::vector<std::array<double, 2>> route;
 };
 
 struct RobotConfig {
