@@ -50,9 +50,9 @@ Expected<RobotConfig> parse(std::string_view toml_text, std::string_view source_
   RobotConfig c;
   c.source = std::string(source_name);
   FirmwareParams& fw = c.firmware;
-  rd.checkKeys(
-      root, "",
-      {"robot", "tasks", "camera", "base", "joystick", "gpio", "safety", "mission", "anomaly", "sim"});
+  rd.checkKeys(root, "",
+               {"robot", "tasks", "camera", "base", "joystick", "gpio", "navigation", "safety", "mission",
+                "anomaly", "sim"});
 
   if (const auto* t = rd.table(root, "", "robot", true)) {
     rd.checkKeys(*t, "robot", {"name", "route_file", "events_dir"});
@@ -82,14 +82,36 @@ Expected<RobotConfig> parse(std::string_view toml_text, std::string_view source_
     c.base.device = rd.string(*t, "base", "device", "");
   }
   if (const auto* t = rd.table(root, "", "joystick", false)) {
-    rd.checkKeys(*t, "joystick", {"backend", "device"});
+    rd.checkKeys(*t, "joystick",
+                 {"backend", "device", "axis_linear", "axis_angular", "scale_linear", "scale_angular",
+                  "enable_button", "deadzone"});
     c.joystick.backend = rd.choice(*t, "joystick", "backend", c.joystick.backend, {"scripted", "none"});
     c.joystick.device = rd.string(*t, "joystick", "device", "");
+    // The teleop profile (ROS teleop_twist_joy's names).
+    drivers::TeleopMapping& m = fw.teleop;
+    m.axis_linear = rd.integer(*t, "joystick", "axis_linear", 0, m.axis_linear);
+    m.axis_angular = rd.integer(*t, "joystick", "axis_angular", 0, m.axis_angular);
+    m.scale_linear = rd.numberIn(*t, "joystick", "scale_linear", m.scale_linear, 0.0, 2.0);
+    m.scale_angular = rd.numberIn(*t, "joystick", "scale_angular", m.scale_angular, 0.0, 5.0);
+    m.enable_button = rd.integer(*t, "joystick", "enable_button", 0, m.enable_button);
+    m.deadzone = rd.numberIn(*t, "joystick", "deadzone", m.deadzone, 0.0, 0.9);
   }
   if (const auto* t = rd.table(root, "", "gpio", false)) {
     rd.checkKeys(*t, "gpio", {"backend", "device"});
     c.gpio.backend = rd.choice(*t, "gpio", "backend", c.gpio.backend, {"sim", "none"});
     c.gpio.device = rd.string(*t, "gpio", "device", "");
+  }
+  if (const auto* t = rd.table(root, "", "navigation", false)) {
+    // The steering law (paper §3.6): the robot profile's patrol speeds.
+    rd.checkKeys(*t, "navigation",
+                 {"gain_per_s", "max_turn_rate_radps", "straight_speed_mps", "turn_speed_mps"});
+    dsp::SteeringParams& st = fw.navigator.steering;
+    st.gain_per_s = rd.numberIn(*t, "navigation", "gain_per_s", st.gain_per_s, 0.1, 20.0);
+    st.max_turn_rate_radps =
+        rd.numberIn(*t, "navigation", "max_turn_rate_radps", st.max_turn_rate_radps, 0.05, 5.0);
+    st.straight_speed_mps =
+        rd.numberIn(*t, "navigation", "straight_speed_mps", st.straight_speed_mps, 0.01, 2.0);
+    st.turn_speed_mps = rd.numberIn(*t, "navigation", "turn_speed_mps", st.turn_speed_mps, 0.01, 2.0);
   }
   if (const auto* t = rd.table(root, "", "safety", false)) {
     rd.checkKeys(*t, "safety",
@@ -159,6 +181,8 @@ Expected<RobotConfig> parse(std::string_view toml_text, std::string_view source_
       return makeError(at(camera, "device") + ": camera device '" + c.camera.device +
                        "' is not a folder of images");
   }
+  if (auto m = fw.teleop.validate(); !m)
+    return makeError(at(nullptr, "") + ": [joystick]: " + m.error().message);
   if (!c.camera_file.empty()) {
     auto cam = loadCameraConfig(c.camera_file);
     if (!cam) return makeError(at(camera, "file") + ": " + cam.error().message);
@@ -220,8 +244,17 @@ std::string formatRobotConfig(const RobotConfig& c) {
     << "\n\n";
   o << "[base]\nbackend = " << tomlString(c.base.backend) << "\ndevice = " << tomlString(c.base.device)
     << "\n\n";
+  const drivers::TeleopMapping& m = fw.teleop;
   o << "[joystick]\nbackend = " << tomlString(c.joystick.backend)
-    << "\ndevice = " << tomlString(c.joystick.device) << "\n\n";
+    << "\ndevice = " << tomlString(c.joystick.device) << "\naxis_linear = " << m.axis_linear
+    << "\naxis_angular = " << m.axis_angular << "\nscale_linear = " << formatDouble(m.scale_linear)
+    << "\nscale_angular = " << formatDouble(m.scale_angular) << "\nenable_button = " << m.enable_button
+    << "\ndeadzone = " << formatDouble(m.deadzone) << "\n\n";
+  const dsp::SteeringParams& st = fw.navigator.steering;
+  o << "[navigation]\ngain_per_s = " << formatDouble(st.gain_per_s)
+    << "\nmax_turn_rate_radps = " << formatDouble(st.max_turn_rate_radps)
+    << "\nstraight_speed_mps = " << formatDouble(st.straight_speed_mps)
+    << "\nturn_speed_mps = " << formatDouble(st.turn_speed_mps) << "\n\n";
   o << "[gpio]\nbackend = " << tomlString(c.gpio.backend) << "\ndevice = " << tomlString(c.gpio.device)
     << "\n\n";
   const SafetyParams& s = fw.safety;

@@ -1,10 +1,8 @@
 #include "vigil/app/runtime.hpp"
 
-#include <chrono>
 #include <memory>
 #include <optional>
 #include <sstream>
-#include <thread>
 #include <utility>
 
 #include <spdlog/spdlog.h>
@@ -41,18 +39,17 @@ std::string describe(const MissionTransition& t) {
 // statistics the real-time tasks keep (no jitter: releases are exact).
 class WallTimer {
  public:
-  explicit WallTimer(rtos::TaskStats& stats) : stats_(&stats) {}
+  WallTimer(rtos::TaskStats& stats, const rtos::Clock& wall) : stats_(&stats), wall_(&wall) {}
   template <typename F>
   void run(TimeNs release_ns, TimeNs period_ns, F body) {
-    const auto t0 = std::chrono::steady_clock::now();
+    const TimeNs t0 = wall_->now();
     body();
-    const auto dt =
-        std::chrono::duration_cast<std::chrono::nanoseconds>(std::chrono::steady_clock::now() - t0);
-    stats_->recordCycle(release_ns, release_ns, release_ns + dt.count(), release_ns + period_ns, 0);
+    stats_->recordCycle(release_ns, release_ns, release_ns + (wall_->now() - t0), release_ns + period_ns, 0);
   }
 
  private:
   rtos::TaskStats* stats_;
+  const rtos::Clock* wall_;
 };
 
 // The ordered end of a run: base stopped, outputs off, the log told.
@@ -87,7 +84,8 @@ bool stopRequested(const RunOptions& o) {
 }
 
 Expected<RunReport> runLockstep(const RobotConfig& config, const RunOptions& options) {
-  const auto wall0 = std::chrono::steady_clock::now();
+  const rtos::MonotonicClock wall;
+  const TimeNs wall0 = wall.now();
   rtos::ManualClock clock(0);
   auto sim = SimHardware::create(config, clock);
   if (!sim) return sim.error();
@@ -103,7 +101,7 @@ Expected<RunReport> runLockstep(const RobotConfig& config, const RunOptions& opt
   rtos::LockstepScheduler scheduler(clock);
   scheduler.add({"world", 100, kWorldPeriodNs, 0}, [&](TimeNs now) { hw.step(now); });
   for (const TaskEntry& t : table) {
-    WallTimer timer(stats[static_cast<std::size_t>(t.id)]);
+    WallTimer timer(stats[static_cast<std::size_t>(t.id)], wall);
     std::function<void(TimeNs)> body;
     switch (t.id) {
       case TaskId::kControl:
@@ -158,7 +156,7 @@ Expected<RunReport> runLockstep(const RobotConfig& config, const RunOptions& opt
   RunReport report;
   report.realtime = false;
   report.firmware_s = static_cast<double>(clock.now()) / 1e9;
-  report.wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0).count();
+  report.wall_s = static_cast<double>(wall.now() - wall0) / 1e9;
   for (const TaskEntry& t : table)
     report.tasks.push_back(
         {std::string(t.name), t.priority, false, stats[static_cast<std::size_t>(t.id)].snapshot().summary()});
@@ -167,12 +165,12 @@ Expected<RunReport> runLockstep(const RobotConfig& config, const RunOptions& opt
 }
 
 Expected<RunReport> runRealtime(const RobotConfig& config, const RunOptions& options) {
-  const auto wall0 = std::chrono::steady_clock::now();
   RunReport report;
   report.realtime = true;
   const rtos::MemoryLockResult locked = rtos::lockMemory();
   if (!locked.locked) report.notes.push_back("memory not locked: " + locked.message);
   rtos::MonotonicClock clock;
+  const TimeNs wall0 = clock.now();
   std::unique_ptr<SimHardware> sim;
   FirmwareDevices devices;
   if (config.usesSimulation()) {
@@ -269,7 +267,7 @@ Expected<RunReport> runRealtime(const RobotConfig& config, const RunOptions& opt
   std::optional<TimeNs> done_at;
   std::string why = "duration reached";
   for (;;) {
-    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    clock.sleepUntil(clock.now() + 50'000'000);
     const TimeNs now = clock.now();
     if (stopRequested(options)) {
       why = "stop requested";
@@ -291,7 +289,7 @@ Expected<RunReport> runRealtime(const RobotConfig& config, const RunOptions& opt
   shutDown(fw, devices, clock.now(), why);
 
   report.firmware_s = static_cast<double>(clock.now() - start) / 1e9;
-  report.wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0).count();
+  report.wall_s = static_cast<double>(clock.now() - wall0) / 1e9;
   for (const TaskEntry& t : table) {
     if (t.id == TaskId::kAnomaly) {
       report.tasks.push_back({std::string(t.name), t.priority, anomaly->status().realtime,

@@ -79,6 +79,8 @@ TEST(RobotConfig, EachBadFileIsOneLineNamingTheKey) {
       {base + "[sim]\nworld = \"moon\"\n", "[sim] world 'moon': no such world file"},
       {"[robot]\nname = \"x\"\n", "[robot] is missing required key 'route_file'"},
       {"route_file = \n", "robot.toml:1:"},
+      {base + "[joystick]\naxis_linear = 99\n", "[joystick]: "},
+      {base + "[navigation]\nstraight_speed_mps = 5\n", "'navigation.straight_speed_mps' must be within 0.01 and 2"},
       {base + "[sim]\nroute = [[1, 2]]\n", "'sim.route' must be [[x, y], ...] with at least two points"},
       {base + "[sim]\nroute = [[1, 2], [3, \"x\"]]\n", "'sim.route' must be"},
   };

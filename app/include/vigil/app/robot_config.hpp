@@ -13,7 +13,11 @@
 //   [camera]    backend = "sim" | "replay"; file (camera model, config/cameras;
 //               required for replay); device (replay: a folder of images)
 //   [base]      backend = "sim"
-//   [joystick]  backend = "scripted" | "none"
+//   [joystick]  backend = "scripted" | "none"; the teleop profile: axis_linear,
+//               axis_angular, scale_linear, scale_angular, enable_button (the
+//               deadman), deadzone
+//   [navigation] the steering law: gain_per_s, max_turn_rate_radps,
+//               straight_speed_mps, turn_speed_mps
 //   [gpio]      backend = "sim" | "none"
 //   [safety]    camera_timeout_ms, base_timeout_ms, control_miss_limit,
 //               confidence_floor, confidence_slow_factor, confidence_timeout_ms,
