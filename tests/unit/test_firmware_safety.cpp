@@ -173,7 +173,7 @@ TEST(FirmwareSafety, PatrolRefusesWithoutARouteAndSaysWhy) {
       << "[" << rig.firmware->patrolRefusal() << "]";
   // ... in the event log, and with the fault lamp flickering for 2 s.
   rig.runFor(2500 * kNsPerMs);
-  const auto refused = rig.events("patrol refused");
+  const auto refused = rig.events("refused");
   ASSERT_EQ(refused.size(), 1u);
   EXPECT_NE(refused[0]["detail"].get<std::string>().find("route.vgr"), std::string::npos);
   EXPECT_GE(rig.outputs.activations(vigil::drivers::GpioOutput::kFaultLamp), 4);
