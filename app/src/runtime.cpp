@@ -79,6 +79,25 @@ void finish(RunReport& report, const Firmware& fw, const SimHardware* sim) {
   }
 }
 
+// The control and safety bodies as both runtimes run them: the body, the
+// control task's deadline report, the test hooks around them.
+std::function<void(TimeNs)> controlBody(Firmware& fw, const rtos::Clock& clock, const RunOptions& options) {
+  return [&fw, &clock, &options](TimeNs release) {
+    if (options.around_control) options.around_control(true);
+    fw.control(release);
+    fw.controlFinished(release, clock.now());
+    if (options.around_control) options.around_control(false);
+  };
+}
+
+std::function<void(TimeNs)> safetyBody(Firmware& fw, const RunOptions& options) {
+  return [&fw, &options](TimeNs release) {
+    if (options.around_safety) options.around_safety(true);
+    fw.safety(release);
+    if (options.around_safety) options.around_safety(false);
+  };
+}
+
 bool stopRequested(const RunOptions& o) {
   return o.stop != nullptr && o.stop->load(std::memory_order_acquire);
 }
@@ -105,19 +124,10 @@ Expected<RunReport> runLockstep(const RobotConfig& config, const RunOptions& opt
     std::function<void(TimeNs)> body;
     switch (t.id) {
       case TaskId::kControl:
-        body = [&fw, &clock, &options](TimeNs now) {
-          if (options.around_control) options.around_control(true);
-          fw.control(now);
-          fw.controlFinished(now, clock.now());
-          if (options.around_control) options.around_control(false);
-        };
+        body = controlBody(fw, clock, options);
         break;
       case TaskId::kSafety:
-        body = [&fw, &options](TimeNs now) {
-          if (options.around_safety) options.around_safety(true);
-          fw.safety(now);
-          if (options.around_safety) options.around_safety(false);
-        };
+        body = safetyBody(fw, options);
         break;
       case TaskId::kIo:
         body = [&fw](TimeNs now) { fw.io(now); };
@@ -198,25 +208,12 @@ Expected<RunReport> runRealtime(const RobotConfig& config, const RunOptions& opt
   for (const TaskEntry& t : table) {
     switch (t.id) {
       case TaskId::kControl:
-        periodic.push_back(std::make_unique<rtos::PeriodicTask>(
-            specOf(t), clock,
-            [&](TimeNs release) {
-              if (options.around_control) options.around_control(true);
-              fw.control(release);
-              fw.controlFinished(release, clock.now());
-              if (options.around_control) options.around_control(false);
-            },
-            placement));
+        periodic.push_back(std::make_unique<rtos::PeriodicTask>(specOf(t), clock,
+                                                                controlBody(fw, clock, options), placement));
         break;
       case TaskId::kSafety:
-        periodic.push_back(std::make_unique<rtos::PeriodicTask>(
-            specOf(t), clock,
-            [&](TimeNs release) {
-              if (options.around_safety) options.around_safety(true);
-              fw.safety(release);
-              if (options.around_safety) options.around_safety(false);
-            },
-            placement));
+        periodic.push_back(
+            std::make_unique<rtos::PeriodicTask>(specOf(t), clock, safetyBody(fw, options), placement));
         break;
       case TaskId::kIo:
         periodic.push_back(std::make_unique<rtos::PeriodicTask>(
