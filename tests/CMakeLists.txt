@@ -44,6 +44,13 @@ foreach(test_source IN LISTS VIGIL_UNIT_TESTS)
                        PROPERTIES LABELS ${test_label} ENVIRONMENT "VIGIL_TEST_TMP=${CMAKE_CURRENT_BINARY_DIR}/tmp")
 endforeach()
 
+add_subdirectory(kernel)
+# The fuzzers need clang's libFuzzer: only in a clang build that asks for them.
+option(VIGIL_BUILD_FUZZERS "Build the libFuzzer targets in tests/fuzz (clang)" OFF)
+if(VIGIL_BUILD_FUZZERS)
+  add_subdirectory(fuzz)
+endif()
+
 if(VIGIL_BUILD_BENCH)
   add_subdirectory(bench)
 endif()
