@@ -2,7 +2,7 @@
 #   make demo   install what is missing, build, run the main job
 #   make test   install what is missing, build, run all tests
 #   make bench  run the benchmarks, JSON into build/bench/
-.PHONY: all deps demo test test-dev test-release test-tsan bench sim-eval anomaly-eval realtime-check release dev format tidy clean
+.PHONY: all deps demo test test-dev test-release test-tsan test-fuzz test-kernel bench sim-eval anomaly-eval realtime-check release dev format tidy clean
 
 JOBS ?= $(shell nproc)
 CTEST_ARGS ?= --output-on-failure -j$(JOBS)
@@ -29,8 +29,11 @@ demo: release
 
 # Every test twice: under AddressSanitizer + UndefinedBehaviorSanitizer
 # (debug) and optimised as shipped (release); the real-time primitives and
-# the firmware on threads a third time under ThreadSanitizer.
-test: test-dev test-release test-tsan
+# the firmware on threads a third time under ThreadSanitizer; the parsers
+# under libFuzzer. The release run includes the kernel tests (label kernel),
+# each inside a qemu guest (tests/kernel/README.md; SKIPPED where qemu or the
+# kernel packages cannot be had).
+test: test-dev test-release test-tsan test-fuzz
 
 test-dev: dev
 	ctest --test-dir build/dev $(CTEST_ARGS)
@@ -38,12 +41,28 @@ test-dev: dev
 test-release: release
 	ctest --test-dir build/release $(CTEST_ARGS)
 
+# Only the kernel tests in the qemu guest (docs/kernel-tests.md).
+test-kernel: deps build/release/build.ninja
+	cmake --build --preset release -j$(JOBS) --target vigil_kernel_tests
+	ctest --test-dir build/release -L kernel $(CTEST_ARGS)
+
 build/tsan/build.ninja: CMakeLists.txt CMakePresets.json | deps
 	cmake --preset tsan
 
 test-tsan: deps build/tsan/build.ninja
 	cmake --build --preset tsan -j$(JOBS) --target vigil_thread_tests
 	ctest --preset tsan -j$(JOBS)
+
+# The libFuzzer targets (tests/fuzz): the committed seeds once (ctest), then
+# each target for FUZZ_SECONDS on a scratch copy of its corpus.
+FUZZ_SECONDS ?= 30
+build/fuzz/build.ninja: CMakeLists.txt CMakePresets.json | deps
+	cmake --preset fuzz
+
+test-fuzz: deps build/fuzz/build.ninja
+	cmake --build --preset fuzz -j$(JOBS)
+	ctest --preset fuzz -j$(JOBS)
+	VIGIL_FUZZ_SECONDS=$(FUZZ_SECONDS) scripts/run-fuzzers build/fuzz
 
 # Both benchmarks write JSON; each binary measures ours against its baseline
 # in the same run (docs/performance.md explains the figures).
