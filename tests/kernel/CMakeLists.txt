@@ -21,6 +21,31 @@ option(VIGIL_KERNEL_TESTS_STATIC "Link tests/kernel/test_kernel_* statically (th
        ${vigil_kernel_native})
 option(VIGIL_KERNEL_VM_TESTS "Register the kernel tests as ctest tests run inside the qemu guest"
        ${vigil_kernel_native})
+# pkg-config's imported targets (pkg_check_modules(... IMPORTED_TARGET)) name
+# a library by its path, e.g. /usr/lib/x86_64-linux-gnu/libgpiod.so, and a
+# -static link refuses a shared object. Linking such a library by name lets
+# -static take libgpiod.a (and the shared library everywhere else):
+#   pkg_check_modules(VIGIL_LIBGPIOD REQUIRED libgpiod)
+#   target_link_libraries(vigil_drivers_hw PUBLIC ${VIGIL_LIBGPIOD_LIBRARIES})
+#   target_link_directories(vigil_drivers_hw PUBLIC ${VIGIL_LIBGPIOD_LIBRARY_DIRS})
+#   target_include_directories(vigil_drivers_hw PUBLIC ${VIGIL_LIBGPIOD_INCLUDE_DIRS})
+# Until then the kernel tests link dynamically and run-in-vm copies their
+# libraries (ldd) into the guest, which works as well, a little slower.
+set(vigil_kernel_static ${VIGIL_KERNEL_TESTS_STATIC})
+if(vigil_kernel_static)
+  # FindPkgConfig keeps each call's arguments in the cache.
+  get_cmake_property(vigil_cache_vars CACHE_VARIABLES)
+  foreach(var IN LISTS vigil_cache_vars)
+    if(var MATCHES "^__pkg_config_arguments_(.+)$")
+      set(prefix ${CMAKE_MATCH_1})
+      if("IMPORTED_TARGET" IN_LIST ${var} AND ${prefix}_LIBRARIES)
+        message(STATUS "kernel tests: linked dynamically: pkg-config's target for ${${prefix}_MODULE_NAME} "
+                       "names the shared library (tests/kernel/CMakeLists.txt says how to make them static)")
+        set(vigil_kernel_static OFF)
+      endif()
+    endif()
+  endforeach()
+endif()
 set(VIGIL_KERNEL_VM_TIMEOUT 150 CACHE STRING "Seconds one guest boot may take (qemu runs under timeout)")
 
 set(VIGIL_KERNEL_RUN_IN_VM ${CMAKE_CURRENT_SOURCE_DIR}/run-in-vm)
@@ -32,7 +57,7 @@ foreach(test_source IN LISTS VIGIL_KERNEL_TESTS)
   get_filename_component(test_name ${test_source} NAME_WE)
   add_executable(${test_name} ${test_source})
   target_link_libraries(${test_name} PRIVATE vigil_drivers_hw vigil_test_support GTest::gtest GTest::gtest_main)
-  if(VIGIL_KERNEL_TESTS_STATIC)
+  if(vigil_kernel_static)
     # libgtest.a, libstdc++.a, libc.a (and libgpiod.a) exist on Debian: one
     # file to copy into the initramfs, nothing to resolve there.
     target_link_options(${test_name} PRIVATE -static)
