@@ -69,7 +69,7 @@ foreach(test_source IN LISTS VIGIL_KERNEL_TESTS)
   if(VIGIL_KERNEL_VM_TESTS)
     add_test(NAME kernel_vm.${test_name}
              COMMAND ${VIGIL_KERNEL_RUN_IN_VM} --timeout ${VIGIL_KERNEL_VM_TIMEOUT} $<TARGET_FILE:${test_name}>)
-    math(EXPR vigil_kernel_ctest_timeout "${VIGIL_KERNEL_VM_TIMEOUT} + 120")  # + a first run's downloads
+    math(EXPR vigil_kernel_ctest_timeout "${VIGIL_KERNEL_VM_TIMEOUT} + 300")  # + a first run: downloads, module build (~1-2 min)
     set_tests_properties(kernel_vm.${test_name} PROPERTIES
       LABELS kernel SKIP_RETURN_CODE 77 TIMEOUT ${vigil_kernel_ctest_timeout})
   else()
