@@ -48,6 +48,8 @@ if(vigil_kernel_static)
 endif()
 set(VIGIL_KERNEL_VM_TIMEOUT 150 CACHE STRING "Seconds one guest boot may take (qemu runs under timeout)")
 
+# ctest's limit: one boot plus a first run's downloads and module build (1-2 min).
+math(EXPR vigil_kernel_ctest_timeout "${VIGIL_KERNEL_VM_TIMEOUT} + 300")
 set(VIGIL_KERNEL_RUN_IN_VM ${CMAKE_CURRENT_SOURCE_DIR}/run-in-vm)
 file(GLOB VIGIL_KERNEL_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/test_kernel_*.cpp)
 set(VIGIL_KERNEL_TEST_TARGETS "")
@@ -69,7 +71,6 @@ foreach(test_source IN LISTS VIGIL_KERNEL_TESTS)
   if(VIGIL_KERNEL_VM_TESTS)
     add_test(NAME kernel_vm.${test_name}
              COMMAND ${VIGIL_KERNEL_RUN_IN_VM} --timeout ${VIGIL_KERNEL_VM_TIMEOUT} $<TARGET_FILE:${test_name}>)
-    math(EXPR vigil_kernel_ctest_timeout "${VIGIL_KERNEL_VM_TIMEOUT} + 300")  # + a first run: downloads, module build (~1-2 min)
     set_tests_properties(kernel_vm.${test_name} PROPERTIES
       LABELS kernel SKIP_RETURN_CODE 77 TIMEOUT ${vigil_kernel_ctest_timeout})
   else()
@@ -77,3 +78,11 @@ foreach(test_source IN LISTS VIGIL_KERNEL_TESTS)
                          PROPERTIES LABELS kernel)
   endif()
 endforeach()
+
+# The harness's verdicts themselves: a failing, a skipping and an empty
+# binary must each fail (one boot with scripted stand-ins; self-test).
+if(VIGIL_KERNEL_VM_TESTS)
+  add_test(NAME kernel_vm.self_test COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/self-test)
+  set_tests_properties(kernel_vm.self_test PROPERTIES LABELS kernel SKIP_RETURN_CODE 77
+                       TIMEOUT ${vigil_kernel_ctest_timeout})
+endif()
