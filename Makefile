@@ -38,13 +38,18 @@ test: test-dev test-release test-tsan test-fuzz
 test-dev: dev
 	ctest --test-dir build/dev $(CTEST_ARGS)
 
+# ctest prints no output for a skipped test: the kernel tests' reasons after it.
+KERNEL_SKIP_REASONS = grep -h '^run-in-vm: SKIPPED' build/release/Testing/Temporary/LastTest.log 2>/dev/null | sort -u || true
+
 test-release: release
 	ctest --test-dir build/release $(CTEST_ARGS)
+	@$(KERNEL_SKIP_REASONS)
 
 # Only the kernel tests in the qemu guest (docs/kernel-tests.md).
 test-kernel: deps build/release/build.ninja
 	cmake --build --preset release -j$(JOBS) --target vigil_kernel_tests
 	ctest --test-dir build/release -L kernel $(CTEST_ARGS)
+	@$(KERNEL_SKIP_REASONS)
 
 build/tsan/build.ninja: CMakeLists.txt CMakePresets.json | deps
 	cmake --preset tsan
