@@ -27,7 +27,7 @@ if(VIGIL_SANITIZERS)
   add_link_options(-fsanitize=${VIGIL_SANITIZERS})
 endif()
 
-find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc imgcodecs video)
+find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc imgcodecs video videoio)
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 find_package(tomlplusplus REQUIRED)
 find_package(CLI11 REQUIRED)

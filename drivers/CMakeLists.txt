@@ -28,6 +28,6 @@ list(REMOVE_ITEM VIGIL_DRIVERS_SOURCES
 add_library(vigil_drivers STATIC ${VIGIL_DRIVERS_SOURCES})
 add_library(vigil::drivers ALIAS vigil_drivers)
 target_include_directories(vigil_drivers PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
-target_link_libraries(vigil_drivers PUBLIC vigil_drivers_hw vigil_rtos_shim vigil_dsp opencv_imgcodecs
+target_link_libraries(vigil_drivers PUBLIC vigil_drivers_hw vigil_rtos_shim vigil_dsp opencv_imgcodecs opencv_videoio
                       PRIVATE tomlplusplus::tomlplusplus)
 vigil_target_warnings(vigil_drivers)
