@@ -41,6 +41,91 @@ std::string tomlString(std::string_view s) {
 
 namespace {
 
+// [camera]: the backend and its own keys; a key of another backend is an
+// error (it would be silently ignored otherwise).
+void parseCamera(Reader& rd, const toml::table& t, const fs::path& base_dir, RobotConfig& c) {
+  rd.checkKeys(t, "camera",
+               {"backend", "file", "device", "fourcc", "width", "height", "fps", "video", "rate", "loop",
+                "stall_timeout_ms", "reconnect_ms"});
+  c.camera.backend = rd.choice(t, "camera", "backend", c.camera.backend, {"sim", "replay", "v4l2", "video"});
+  c.camera_file = resolve(base_dir, rd.string(t, "camera", "file", ""));
+  c.camera.device = resolve(base_dir, rd.string(t, "camera", "device", "")).string();
+  const std::string& backend = c.camera.backend;
+  const bool v4l2 = backend == "v4l2";
+  const bool video = backend == "video";
+  auto only = [&](std::string_view key, bool applies, std::string_view backends) {
+    if (!rd.failed() && !applies && t.contains(key))
+      rd.fail(rd.regionOf(t, key), "'camera." + std::string(key) + "' applies to backend " +
+                                       std::string(backends) + " only (backend is \"" + backend + "\")");
+  };
+  for (std::string_view key : {"fourcc", "width", "height", "fps"}) only(key, v4l2, "\"v4l2\"");
+  for (std::string_view key : {"video", "rate", "loop"}) only(key, video, "\"video\"");
+  for (std::string_view key : {"stall_timeout_ms", "reconnect_ms"})
+    only(key, v4l2 || video, "\"v4l2\" or \"video\"");
+  only("device", !video, "\"sim\", \"replay\" or \"v4l2\"");
+  CameraCaptureConfig& cc = c.camera_capture;
+  cc.fourcc = rd.choice(t, "camera", "fourcc", cc.fourcc, {"MJPG", "YUYV"});
+  cc.width = rd.integer(t, "camera", "width", 16, cc.width);
+  cc.height = rd.integer(t, "camera", "height", 16, cc.height);
+  for (std::string_view key : {"width", "height"})
+    if (!rd.failed() && t.contains(key) && (key == "width" ? cc.width : cc.height) > 8192)
+      rd.fail(rd.regionOf(t, key), "'camera." + std::string(key) + "' must be at most 8192");
+  cc.fps = rd.numberIn(t, "camera", "fps", cc.fps, 1.0, 240.0);
+  cc.video = resolve(base_dir, rd.string(t, "camera", "video", ""));
+  cc.rate = rd.numberIn(t, "camera", "rate", cc.rate, 0.0, 1000.0);
+  cc.loop = rd.boolean(t, "camera", "loop", cc.loop);
+  cc.stall_timeout_ms = rd.numberIn(t, "camera", "stall_timeout_ms", cc.stall_timeout_ms, 10.0, 60000.0);
+  cc.reconnect_ms = rd.numberIn(t, "camera", "reconnect_ms", cc.reconnect_ms, 10.0, 60000.0);
+}
+
+// [camera] as a whole, before the camera file is read.
+template <typename At>
+Expected<void> checkCamera(const RobotConfig& c, const At& at, const toml::table* camera) {
+  const std::string& backend = c.camera.backend;
+  if (backend == "sim") return {};
+  if (c.camera_file.empty())
+    return makeError(at(camera, "backend") + ": the " + backend +
+                     " camera needs [camera] file (its camera model)");
+  std::error_code ec;
+  if (backend == "replay" && (c.camera.device.empty() || !fs::is_directory(c.camera.device, ec)))
+    return makeError(at(camera, "device") + ": camera device '" + c.camera.device +
+                     "' is not a folder of images");
+  // The device need not be there at check time (a robot file is checked on
+  // a laptop; the camera may be plugged in later): V4L2 opens it at start.
+  if (backend == "v4l2" && c.camera.device.empty())
+    return makeError(at(camera, "backend") +
+                     ": the v4l2 camera needs [camera] device (/dev/videoN or "
+                     "/dev/v4l/by-id/...)");
+  if (backend == "video") {
+    const fs::path& v = c.camera_capture.video;
+    if (v.empty()) return makeError(at(camera, "backend") + ": the video camera needs [camera] video");
+    if (!fs::exists(v, ec))
+      return makeError(at(camera, "video") + ": camera video '" + v.string() + "': no such file or folder");
+    if (fs::is_directory(v, ec) && c.camera_capture.rate <= 0.0)
+      return makeError(at(camera, "video") + ": camera video '" + v.string() +
+                       "' is a folder of images: give [camera] rate (fps) > 0");
+  }
+  return {};
+}
+
+// The V4L2 mode is the camera file's image size: the unwarper is built for it.
+template <typename At>
+Expected<void> checkCameraSize(RobotConfig& c, const At& at, const toml::table* camera) {
+  if (c.camera.backend != "v4l2") return {};
+  CameraCaptureConfig& cc = c.camera_capture;
+  const int w = c.firmware.camera.image_width;
+  const int h = c.firmware.camera.image_height;
+  if (cc.width != 0 && cc.width != w)
+    return makeError(at(camera, "width") + ": camera width " + std::to_string(cc.width) +
+                     " differs from the camera file's image_width " + std::to_string(w));
+  if (cc.height != 0 && cc.height != h)
+    return makeError(at(camera, "height") + ": camera height " + std::to_string(cc.height) +
+                     " differs from the camera file's image_height " + std::to_string(h));
+  cc.width = w;
+  cc.height = h;
+  return {};
+}
+
 Expected<RobotConfig> parse(std::string_view toml_text, std::string_view source_name,
                             const fs::path& base_dir) {
   auto parsed = detail::parseToml(toml_text, source_name);
@@ -70,12 +155,7 @@ Expected<RobotConfig> parse(std::string_view toml_text, std::string_view source_
     c.realtime = rd.boolean(*t, "tasks", "realtime", c.realtime);
   }
   const toml::table* camera = rd.table(root, "", "camera", false);
-  if (camera != nullptr) {
-    rd.checkKeys(*camera, "camera", {"backend", "file", "device"});
-    c.camera.backend = rd.choice(*camera, "camera", "backend", c.camera.backend, {"sim", "replay"});
-    c.camera_file = resolve(base_dir, rd.string(*camera, "camera", "file", ""));
-    c.camera.device = resolve(base_dir, rd.string(*camera, "camera", "device", "")).string();
-  }
+  if (camera != nullptr) parseCamera(rd, *camera, base_dir, c);
   if (const auto* t = rd.table(root, "", "base", false)) {
     rd.checkKeys(*t, "base", {"backend", "device"});
     c.base.backend = rd.choice(*t, "base", "backend", c.base.backend, {"sim"});
@@ -173,14 +253,7 @@ Expected<RobotConfig> parse(std::string_view toml_text, std::string_view source_
   auto at = [&](const toml::table* t, std::string_view key) {
     return detail::location(source_name, t != nullptr ? rd.regionOf(*t, key) : root.source());
   };
-  if (c.camera.backend == "replay") {
-    if (c.camera_file.empty())
-      return makeError(at(camera, "backend") + ": the replay camera needs [camera] file (its camera model)");
-    std::error_code ec;
-    if (c.camera.device.empty() || !fs::is_directory(c.camera.device, ec))
-      return makeError(at(camera, "device") + ": camera device '" + c.camera.device +
-                       "' is not a folder of images");
-  }
+  if (auto ok = checkCamera(c, at, camera); !ok) return ok.error();
   if (auto m = fw.teleop.validate(); !m)
     return makeError(at(nullptr, "") + ": [joystick]: " + m.error().message);
   if (!c.camera_file.empty()) {
@@ -190,6 +263,7 @@ Expected<RobotConfig> parse(std::string_view toml_text, std::string_view source_
   } else {
     fw.camera = simulatedCamera();
   }
+  if (auto ok = checkCameraSize(c, at, camera); !ok) return ok.error();
   if (!c.anomaly_file.empty()) {
     auto a = loadAnomalyConfig(c.anomaly_file);
     if (!a) return makeError(at(anomaly, "file") + ": " + a.error().message);
@@ -228,6 +302,26 @@ Expected<RobotConfig> loadRobotConfig(const fs::path& path) {
   return parseRobotConfig(*text, path.string(), dir);
 }
 
+namespace {
+// [camera] with the keys of its backend only (the others are errors there).
+void formatCamera(std::ostream& o, const RobotConfig& c) {
+  const std::string& backend = c.camera.backend;
+  const CameraCaptureConfig& cc = c.camera_capture;
+  o << "[camera]\nbackend = " << tomlString(backend) << "\nfile = " << tomlString(c.camera_file.string());
+  if (backend != "video") o << "\ndevice = " << tomlString(c.camera.device);
+  if (backend == "v4l2")
+    o << "\nfourcc = " << tomlString(cc.fourcc) << "\nwidth = " << cc.width << "\nheight = " << cc.height
+      << "\nfps = " << formatDouble(cc.fps);
+  if (backend == "video")
+    o << "\nvideo = " << tomlString(cc.video.string()) << "\nrate = " << formatDouble(cc.rate)
+      << "\nloop = " << (cc.loop ? "true" : "false");
+  if (backend == "v4l2" || backend == "video")
+    o << "\nstall_timeout_ms = " << formatDouble(cc.stall_timeout_ms)
+      << "\nreconnect_ms = " << formatDouble(cc.reconnect_ms);
+  o << "\n\n";
+}
+}  // namespace
+
 std::string formatRobotConfig(const RobotConfig& c) {
   const FirmwareParams& fw = c.firmware;
   std::ostringstream o;
@@ -239,9 +333,7 @@ std::string formatRobotConfig(const RobotConfig& c) {
     << "\nsafety_hz = " << formatDouble(fw.tasks.safety_hz) << "\nio_hz = " << formatDouble(fw.tasks.io_hz)
     << "\ntelemetry_hz = " << formatDouble(fw.tasks.telemetry_hz) << "\nrealtime = " << b(c.realtime)
     << "\n\n";
-  o << "[camera]\nbackend = " << tomlString(c.camera.backend)
-    << "\nfile = " << tomlString(c.camera_file.string()) << "\ndevice = " << tomlString(c.camera.device)
-    << "\n\n";
+  formatCamera(o, c);
   o << "[base]\nbackend = " << tomlString(c.base.backend) << "\ndevice = " << tomlString(c.base.device)
     << "\n\n";
   const drivers::TeleopMapping& m = fw.teleop;

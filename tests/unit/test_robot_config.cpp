@@ -23,6 +23,10 @@ const char* kMinimal = R"([robot]
 route_file = "/tmp/vigil-test-route.vgr"
 )";
 
+// A v4l2 camera table, for cases that add one key (lines 3-6 after kMinimal).
+const std::string kV4l2 =
+    "[camera]\nbackend = \"v4l2\"\nfile = \"cameras/equirect-360.toml\"\ndevice = \"/dev/video0\"\n";
+
 std::string errorOf(const std::string& text) {
   auto c = parseRobotConfig(text, "robot.toml", kConfigDir);
   EXPECT_FALSE(c) << text;
@@ -83,6 +87,42 @@ TEST(RobotConfig, EachBadFileIsOneLineNamingTheKey) {
       {base + "[navigation]\nstraight_speed_mps = 5\n", "'navigation.straight_speed_mps' must be within 0.01 and 2"},
       {base + "[sim]\nroute = [[1, 2]]\n", "'sim.route' must be [[x, y], ...] with at least two points"},
       {base + "[sim]\nroute = [[1, 2], [3, \"x\"]]\n", "'sim.route' must be"},
+      // The capture backends' keys ([camera] backend = "v4l2" | "video").
+      {base + "[camera]\nbackend = \"usb\"\n",
+       "'camera.backend' must be sim | replay | v4l2 | video (got 'usb')"},
+      {base + kV4l2 + "fourcc = \"H264\"\n",
+       "robot.toml:7:10: 'camera.fourcc' must be MJPG | YUYV (got 'H264')"},
+      {base + kV4l2 + "width = 640\n",
+       "robot.toml:7:9: camera width 640 differs from the camera file's image_width 1024"},
+      {base + kV4l2 + "height = 480\n", "camera height 480 differs from the camera file's image_height 512"},
+      {base + kV4l2 + "width = 8\n", "'camera.width' must be an integer >= 16 (got 8)"},
+      {base + kV4l2 + "width = 100000\n", "'camera.width' must be at most 8192"},
+      {base + kV4l2 + "fps = 0\n", "'camera.fps' must be within 1 and 240"},
+      {base + kV4l2 + "stall_timeout_ms = 1\n", "'camera.stall_timeout_ms' must be within 10 and 60000"},
+      {base + kV4l2 + "reconnect_ms = 0\n", "'camera.reconnect_ms' must be within 10 and 60000"},
+      {base + kV4l2 + "loop = true\n", "robot.toml:7:8: 'camera.loop' applies to backend \"video\" only"},
+      {base + kV4l2 + "fpss = 30\n", "unknown key 'camera.fpss'"},
+      {base + "[camera]\nbackend = \"v4l2\"\nfile = \"cameras/equirect-360.toml\"\n",
+       "robot.toml:4:11: the v4l2 camera needs [camera] device"},
+      {base + "[camera]\nbackend = \"v4l2\"\ndevice = \"/dev/video0\"\n",
+       "the v4l2 camera needs [camera] file"},
+      {base + "[camera]\nfourcc = \"MJPG\"\n",
+       "'camera.fourcc' applies to backend \"v4l2\" only (backend is \"sim\")"},
+      {base + "[camera]\nstall_timeout_ms = 100\n",
+       "'camera.stall_timeout_ms' applies to backend \"v4l2\" or \"video\" only"},
+      {base + "[camera]\nbackend = \"video\"\nfile = \"cameras/equirect-360.toml\"\n",
+       "the video camera needs [camera] video"},
+      {base +
+           "[camera]\nbackend = \"video\"\nfile = \"cameras/equirect-360.toml\"\nvideo = \"/no/such.avi\"\n",
+       "robot.toml:6:9: camera video '/no/such.avi': no such file or folder"},
+      {base + "[camera]\nbackend = \"video\"\nfile = \"cameras/equirect-360.toml\"\nvideo = \"cameras\"\n",
+       "is a folder of images: give [camera] rate (fps) > 0"},
+      {base + "[camera]\nbackend = \"video\"\nfile = \"cameras/equirect-360.toml\"\nvideo = \"cameras\"\n"
+              "rate = 5\ndevice = \"/dev/video0\"\n",
+       "'camera.device' applies to backend \"sim\", \"replay\" or \"v4l2\" only"},
+      {base + "[camera]\nbackend = \"video\"\nfile = \"cameras/equirect-360.toml\"\nvideo = \"cameras\"\n"
+              "rate = -1\n",
+       "'camera.rate' must be within 0 and 1000"},
   };
   for (const Case& c : cases) {
     const std::string e = errorOf(c.text);
@@ -100,6 +140,54 @@ TEST(RobotConfig, DumpReadsBackIntoTheSameConfiguration) {
   // The same, but for the first line (it names the file it came from).
   const std::string again = vigil::app::formatRobotConfig(*back);
   EXPECT_EQ(again.substr(again.find('\n')), dumped.substr(dumped.find('\n')));
+}
+
+TEST(RobotConfig, CaptureCameraKeysReadAndDumpBack) {
+  auto dumpsBack = [](const vigil::app::RobotConfig& c) {
+    const std::string dumped = vigil::app::formatRobotConfig(c);
+    auto back = parseRobotConfig(dumped, "dump.toml", "/");
+    ASSERT_TRUE(back) << back.error().message << "\n" << dumped;
+    const std::string again = vigil::app::formatRobotConfig(*back);
+    EXPECT_EQ(again.substr(again.find('\n')), dumped.substr(dumped.find('\n')));
+  };
+  // v4l2: the size defaults to the camera file's (equirect-360: 1024 x 512).
+  auto c = parseRobotConfig(std::string(kMinimal) + kV4l2 +
+                                "fourcc = \"YUYV\"\nfps = 15\nstall_timeout_ms = 300\nreconnect_ms = 250\n",
+                            "robot.toml", kConfigDir);
+  ASSERT_TRUE(c) << c.error().message;
+  EXPECT_EQ(c->camera.backend, "v4l2");
+  EXPECT_EQ(c->camera.device, "/dev/video0");
+  EXPECT_EQ(c->camera_capture.fourcc, "YUYV");
+  EXPECT_EQ(c->camera_capture.width, 1024);
+  EXPECT_EQ(c->camera_capture.height, 512);
+  EXPECT_EQ(c->camera_capture.fps, 15.0);
+  EXPECT_EQ(c->camera_capture.stall_timeout_ms, 300.0);
+  EXPECT_EQ(c->camera_capture.reconnect_ms, 250.0);
+  dumpsBack(*c);
+  // Width and height given: equal to the camera file's, accepted.
+  c = parseRobotConfig(std::string(kMinimal) + kV4l2 + "width = 1024\nheight = 512\n", "robot.toml",
+                       kConfigDir);
+  ASSERT_TRUE(c) << c.error().message;
+  EXPECT_EQ(c->camera_capture.fourcc, "MJPG");
+  EXPECT_EQ(c->camera_capture.fps, 30.0);
+  EXPECT_EQ(c->camera_capture.stall_timeout_ms, 200.0);
+
+  // video: a path relative to the file's folder, rate and loop.
+  const auto dir = vigil::test::scratchDir("robot_config_video");
+  std::ofstream(dir / "clip.avi") << "x";
+  std::filesystem::copy_file(kConfigDir / "cameras/equirect-360.toml", dir / "cam.toml");
+  c = parseRobotConfig(std::string(kMinimal) +
+                           "[camera]\nbackend = \"video\"\nfile = \"cam.toml\"\nvideo = \"clip.avi\"\n"
+                           "rate = 12.5\nloop = true\n",
+                       "robot.toml", dir);
+  ASSERT_TRUE(c) << c.error().message;
+  EXPECT_EQ(c->camera_capture.video, dir / "clip.avi");
+  EXPECT_EQ(c->camera_capture.rate, 12.5);
+  EXPECT_TRUE(c->camera_capture.loop);
+  EXPECT_EQ(c->camera_capture.stall_timeout_ms, 200.0);
+  dumpsBack(*c);
+  const std::string dumped = vigil::app::formatRobotConfig(*c);
+  EXPECT_EQ(dumped.find("fourcc"), std::string::npos) << "a v4l2 key in a video camera's dump:\n" << dumped;
 }
 
 // Fuzz-style: mutations of a valid file (bytes flipped, dropped, duplicated,

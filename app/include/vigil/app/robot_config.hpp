@@ -10,8 +10,15 @@
 //   [tasks]     control_hz (1-30), safety_hz (10-1000), io_hz (1-200),
 //               telemetry_hz (0.1-50), realtime (threads, SCHED_FIFO where
 //               allowed; false: lockstep, simulation only)
-//   [camera]    backend = "sim" | "replay"; file (camera model, config/cameras;
-//               required for replay); device (replay: a folder of images)
+//   [camera]    backend = "sim" | "replay" | "v4l2" | "video"; file (camera
+//               model, config/cameras; required but for sim); device (replay:
+//               a folder of images; v4l2: /dev/videoN or /dev/v4l/by-id/...)
+//               v4l2: fourcc ("MJPG" | "YUYV"), width, height (default: the
+//               camera file's image size, which they must equal), fps;
+//               video: video (a video file or a folder of images), rate (fps;
+//               0: the file's own timing), loop;
+//               v4l2 and video: stall_timeout_ms, reconnect_ms
+//               (docs/drivers-camera.md). A key of another backend is an error.
 //   [base]      backend = "sim"
 //   [joystick]  backend = "scripted" | "none"; the teleop profile: axis_linear,
 //               axis_angular, scale_linear, scale_angular, enable_button (the
@@ -47,6 +54,20 @@ struct DeviceConfig {
   std::string device;  // path, where the backend has one
 };
 
+// [camera] keys of the capture-thread backends (vigil/drivers/v4l2_camera.hpp,
+// vigil/drivers/video_replay_camera.hpp).
+struct CameraCaptureConfig {
+  std::string fourcc = "MJPG";  // v4l2
+  int width = 0;                // v4l2; after parsing: the camera file's image size
+  int height = 0;
+  double fps = 30.0;
+  std::filesystem::path video;  // video: a video file or a folder of images
+  double rate = 0.0;            // video: frames per second; 0: the file's own timing
+  bool loop = false;            // video
+  double stall_timeout_ms = 200.0;
+  double reconnect_ms = 500.0;
+};
+
 struct SimWorldConfig {
   std::string world = "office";
   std::filesystem::path world_file;  // resolved
@@ -69,6 +90,7 @@ struct RobotConfig {
   std::filesystem::path camera_file;   // empty: the simulated camera
   std::filesystem::path anomaly_file;  // empty: built-in values
   DeviceConfig camera{"sim", ""};
+  CameraCaptureConfig camera_capture;  // backend = "v4l2" | "video"
   DeviceConfig base{"sim", ""};
   DeviceConfig joystick{"scripted", ""};
   DeviceConfig gpio{"sim", ""};
