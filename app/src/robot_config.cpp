@@ -96,6 +96,11 @@ Expected<void> checkCamera(const RobotConfig& c, const At& at, const toml::table
     return makeError(at(camera, "backend") +
                      ": the v4l2 camera needs [camera] device (/dev/videoN or "
                      "/dev/v4l/by-id/...)");
+  // Shorter than two frame periods, every late frame would count as a stall.
+  if (backend == "v4l2" && c.camera_capture.stall_timeout_ms < 2000.0 / c.camera_capture.fps)
+    return makeError(at(camera, "stall_timeout_ms") + ": camera stall_timeout_ms " +
+                     formatDouble(c.camera_capture.stall_timeout_ms) +
+                     " is shorter than two frame periods at " + formatDouble(c.camera_capture.fps) + " fps");
   if (backend == "video") {
     const fs::path& v = c.camera_capture.video;
     if (v.empty()) return makeError(at(camera, "backend") + ": the video camera needs [camera] video");

@@ -115,9 +115,10 @@ void CaptureCamera::run() {
         next_attempt_ns = clock_->now() + params_.reconnect_period_ns;
         continue;
       }
+      // Open before counted: whoever sees the count sees the camera back.
+      source_open_.store(true, std::memory_order_release);
       for (std::size_t i = 0; i < mismatches.size(); ++i) count(CameraFailure::kFormatMismatch);
       count(CameraFailure::kReconnect);
-      source_open_.store(true, std::memory_order_release);
       continue;
     }
     Slot& slot = slots_[back_];
@@ -134,9 +135,9 @@ void CaptureCamera::run() {
     // kError (or an empty image, which OpenCV's read() gives for a dead
     // device): the device is gone or broken. Close it so that it can come
     // back under the same path, and retry after the reconnect period.
-    count(CameraFailure::kReadError);
+    source_open_.store(false, std::memory_order_release);  // before the count, as above
     source_->close();
-    source_open_.store(false, std::memory_order_release);
+    count(CameraFailure::kReadError);
     next_attempt_ns = clock_->now() + params_.reconnect_period_ns;
   }
 }
@@ -178,14 +179,17 @@ GrabStatus CaptureCamera::grab(CameraFrame& frame) {
     delivered_.fetch_add(1, std::memory_order_relaxed);
     return GrabStatus::kOk;
   }
-  return ended ? GrabStatus::kEndOfStream : GrabStatus::kNoFrame;
+  if (ended) return GrabStatus::kEndOfStream;
+  // The device is away (closed after a read error, reopening): say so at
+  // once rather than look like a frame that is merely late.
+  return source_open_.load(std::memory_order_acquire) ? GrabStatus::kNoFrame : GrabStatus::kFailed;
 }
 
 CameraHealth CaptureCamera::health() const {
   updateStall(clock_->now());
   CameraHealth h;
   for (std::size_t i = 0; i < kCameraFailureKinds; ++i)
-    h.failures[i] = failures_[i].load(std::memory_order_relaxed);
+    h.failures[i] = failures_[i].load(std::memory_order_acquire);
   h.frames_captured = captured_.load(std::memory_order_relaxed);
   h.frames_delivered = delivered_.load(std::memory_order_relaxed);
   h.frames_dropped = dropped_.load(std::memory_order_relaxed);

@@ -19,6 +19,15 @@ bool isImage(const fs::path& p) {
   return ext == ".png" || ext == ".jpg" || ext == ".jpeg" || ext == ".bmp";
 }
 
+// FFmpeg (Debian's OpenCV is built with it: every container and codec a
+// recording is likely to use), then OpenCV's own MJPEG .avi reader. Not
+// CAP_ANY: it would go on to GStreamer, whose plugin registry start-up
+// probes USB devices and leaks (LeakSanitizer in the dev preset) and
+// which reads no recording that FFmpeg cannot.
+bool openVideo(cv::VideoCapture& cap, const fs::path& path) {
+  return cap.open(path.string(), cv::CAP_FFMPEG) || cap.open(path.string(), cv::CAP_OPENCV_MJPEG);
+}
+
 }  // namespace
 
 Expected<void> validate(const VideoReplayParams& p) {
@@ -74,8 +83,10 @@ Expected<void> VideoReplaySource::open(std::vector<std::string>& /*mismatches*/)
     return {};
   }
   cv::VideoCapture& cap = impl_->capture;
-  if (!cap.open(params_.path.string(), cv::CAP_ANY))
-    return makeError(who + ": open: OpenCV cannot read it as a video (no FFmpeg/GStreamer demuxer for it?)");
+  if (!openVideo(cap, params_.path))
+    return makeError(who +
+                     ": open: OpenCV cannot read it as a video (neither its FFmpeg backend nor its "
+                     "own MJPEG reader)");
   size_ = {static_cast<int>(cap.get(cv::CAP_PROP_FRAME_WIDTH)),
            static_cast<int>(cap.get(cv::CAP_PROP_FRAME_HEIGHT))};
   const double file_fps = cap.get(cv::CAP_PROP_FPS);
@@ -130,7 +141,7 @@ bool VideoReplaySource::rewind() {
   // seeks to the previous key frame otherwise; reopening is the fallback.
   if (cap.set(cv::CAP_PROP_POS_FRAMES, 0)) return true;
   cap.release();
-  return cap.open(params_.path.string(), cv::CAP_ANY);
+  return openVideo(cap, params_.path);
 }
 
 SourceRead VideoReplaySource::read(cv::Mat& into, rtos::TimeNs& stamp_ns, const std::atomic<bool>& stop) {

@@ -137,6 +137,36 @@ TEST(VideoReplay, LoopKeepsTheTimelineGoing) {
   EXPECT_FALSE((*cam)->health().end_of_stream);
 }
 
+// On the robot's clock the replay is paced in real time: never faster than
+// recorded, and each frame is there soon after its due time.
+TEST(VideoReplay, PacedOnAMonotonicClock) {
+  const fs::path dir = test::scratchDir("video_replay_monotonic");
+  const fs::path video = writeVideo(dir, 10, 25.0);
+  rtos::MonotonicClock clock;
+  VideoReplayParams p;
+  p.path = video;
+  auto cam = openVideoReplayCamera(p, clock);
+  ASSERT_TRUE(cam) << cam.error().message;
+  CameraFrame frame;
+  SteadyClock::duration longest{};
+  TimeNs first = -1;
+  TimeNs latest_arrival = 0;
+  for (int k = 0; k < 10; ++k) {
+    ASSERT_EQ(grabWithin(**cam, frame, longest), GrabStatus::kOk) << "frame " << k;
+    const TimeNs arrived = clock.now();
+    if (first < 0) first = frame.capture_time_ns;
+    EXPECT_EQ(frame.capture_time_ns, first + k * 40 * kNsPerMs);
+    EXPECT_GE(arrived, frame.capture_time_ns) << "frame " << k << " delivered before it was due";
+    latest_arrival = std::max(latest_arrival, arrived - frame.capture_time_ns);
+  }
+  // A generous bound (a loaded CI machine): this is about pacing, not latency.
+  EXPECT_LT(latest_arrival, 200 * kNsPerMs);
+  std::printf(
+      "replay on MonotonicClock: latest frame %.3f ms after its due time (grab polled every 0.5 ms), "
+      "longest grab() %.3f ms\n",
+      static_cast<double>(latest_arrival) / 1e6, ms(longest));
+}
+
 TEST(VideoReplay, ConfiguredRateOverridesTheRecordedOne) {
   const fs::path dir = test::scratchDir("video_replay_rate");
   const fs::path video = writeVideo(dir, 4, 25.0);
@@ -386,6 +416,7 @@ TEST(CaptureCamera, ReadErrorReconnectsEveryPeriodAndFramesResume) {
   script->failRead(2);  // unplugged: the read fails, the next two reopens too
   ASSERT_TRUE(eventually([&] { return (*cam)->health().count(CameraFailure::kReadError) == 1; }));
   EXPECT_EQ((*cam)->health().level, HealthLevel::kFailed);
+  EXPECT_EQ((*cam)->grab(frame), GrabStatus::kFailed);
   // No reopen before the period has passed on the camera's clock.
   std::this_thread::sleep_for(std::chrono::milliseconds(20));
   EXPECT_EQ(script->openCount(), 1);
@@ -396,7 +427,7 @@ TEST(CaptureCamera, ReadErrorReconnectsEveryPeriodAndFramesResume) {
       return (*cam)->health().count(CameraFailure::kOpenFailed) == static_cast<std::uint32_t>(attempt);
     }));
     EXPECT_EQ((*cam)->health().level, HealthLevel::kFailed);
-    EXPECT_EQ((*cam)->grab(frame), GrabStatus::kNoFrame);
+    EXPECT_EQ((*cam)->grab(frame), GrabStatus::kFailed);
   }
   clock.advance(100 * kNsPerMs);
   ASSERT_TRUE(eventually([&] { return (*cam)->health().count(CameraFailure::kReconnect) == 1; }));

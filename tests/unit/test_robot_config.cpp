@@ -100,6 +100,8 @@ TEST(RobotConfig, EachBadFileIsOneLineNamingTheKey) {
       {base + kV4l2 + "fps = 0\n", "'camera.fps' must be within 1 and 240"},
       {base + kV4l2 + "stall_timeout_ms = 1\n", "'camera.stall_timeout_ms' must be within 10 and 60000"},
       {base + kV4l2 + "reconnect_ms = 0\n", "'camera.reconnect_ms' must be within 10 and 60000"},
+      {base + kV4l2 + "fps = 5\nstall_timeout_ms = 300\n",
+       "robot.toml:8:20: camera stall_timeout_ms 300.0 is shorter than two frame periods at 5.0 fps"},
       {base + kV4l2 + "loop = true\n", "robot.toml:7:8: 'camera.loop' applies to backend \"video\" only"},
       {base + kV4l2 + "fpss = 30\n", "unknown key 'camera.fpss'"},
       {base + "[camera]\nbackend = \"v4l2\"\nfile = \"cameras/equirect-360.toml\"\n",

@@ -137,8 +137,9 @@ class CaptureCamera final : public Camera {
   // Control task: never blocks (two atomic operations and, when a frame is
   // there, a copy into frame.image) and never allocates once frame.image has
   // the source's size. kOk: a frame newer than the last one returned;
-  // kNoFrame: nothing new yet (or the device is away); kEndOfStream: a replay
-  // without loop delivered its last frame.
+  // kNoFrame: nothing new yet; kFailed: the device is away (closed after a
+  // read error, being reopened); kEndOfStream: a replay without loop
+  // delivered its last frame.
   GrabStatus grab(CameraFrame& frame) override;
   std::string describe() const override;
 
@@ -158,7 +159,7 @@ class CaptureCamera final : public Camera {
   void publish(rtos::TimeNs stamp_ns);
   void updateStall(rtos::TimeNs now_ns) const;
   void count(CameraFailure kind) const {
-    failures_[static_cast<std::size_t>(kind)].fetch_add(1, std::memory_order_relaxed);
+    failures_[static_cast<std::size_t>(kind)].fetch_add(1, std::memory_order_release);
   }
 
   std::unique_ptr<FrameSource> source_;

@@ -1,6 +1,6 @@
 #pragma once
-// A recorded camera: a video file (read by OpenCV videoio: FFmpeg, else
-// GStreamer, as Debian's OpenCV has them) or a folder of images (name
+// A recorded camera: a video file (read by OpenCV videoio's FFmpeg backend,
+// else its own MJPEG .avi reader) or a folder of images (name
 // order), replayed at its recorded or a configured rate on the injected
 // clock, optionally in a loop. Same interface and semantics as the V4L2
 // camera, through the same capture thread (CaptureCamera): decoding happens
