@@ -114,6 +114,13 @@ class BaseDriver {
   virtual bool latestOdometry(BaseOdometry& odometry) const = 0;
   virtual BaseHealth health() const = 0;
   virtual std::int64_t commandTimeoutNs() const = 0;
+
+  // Where a real link does its non-blocking I/O (the Pioneer's serial port:
+  // read SIPs, write the pending set-point, keep-alive, reconnect). The
+  // firmware's io task calls it every period (20 Hz: the link is serviced
+  // at least every 50 ms); it never blocks and never allocates. Bases whose
+  // device needs no servicing (the simulated ones) leave it empty.
+  virtual void service(std::int64_t now_ns) { static_cast<void>(now_ns); }
 };
 
 }  // namespace vigil::drivers
