@@ -86,12 +86,12 @@ class PioneerRig {
       sim.step(now);
       // Let the pty move the bytes (a kernel work item, microseconds).
       std::this_thread::sleep_for(std::chrono::microseconds(200));
-      if (command != nullptr && now % (66 * kNsPerMs) < 10 * kNsPerMs) {
+      if (base && command != nullptr && now % (66 * kNsPerMs) < 10 * kNsPerMs) {
         BaseCommand c = *command;
         c.stamp_ns = now;
         base->send(c);
       }
-      if (service && now % (50 * kNsPerMs) == 0) base->service(now);
+      if (base && service && now % (50 * kNsPerMs) == 0) base->service(now);
     }
   }
   BaseOdometry odometry() const {

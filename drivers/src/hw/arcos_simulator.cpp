@@ -1,6 +1,7 @@
 #include "vigil/drivers/hw/arcos_simulator.hpp"
 
 #include <fcntl.h>
+#include <sys/ioctl.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -184,9 +185,37 @@ void ArcosSimulator::send(const arcos::Frame& f) {
 
 void ArcosSimulator::flushOut() {
   if (out_.empty() || master_ < 0) return;
+  int queued = 0;
+  if (slave_hold_ < 0 || ::ioctl(slave_hold_, FIONREAD, &queued) != 0) queued = 0;
   const ssize_t n = ::write(master_, out_.data(), out_.size());
-  if (n > 0) out_.erase(out_.begin(), out_.begin() + n);
+  deliver_target_ = static_cast<std::size_t>(queued) + static_cast<std::size_t>(std::max<ssize_t>(n, 0));
+  if (n > 0) {
+    out_.erase(out_.begin(), out_.begin() + n);
+    counts_.bytes_written += static_cast<std::uint64_t>(n);
+  }
   if (out_.size() > 65536) out_.clear();  // nobody reads: a real UART drops too
+}
+
+namespace {
+// Waits (50 us naps) until `fd` has at least `bytes` to read.
+bool waitQueued(int fd, std::size_t bytes, int timeout_ms) {
+  if (fd < 0) return false;
+  for (int i = 0; i <= timeout_ms * 20; ++i) {
+    int queued = 0;
+    if (::ioctl(fd, FIONREAD, &queued) != 0) return false;
+    if (static_cast<std::size_t>(queued) >= bytes) return true;
+    ::usleep(50);
+  }
+  return false;
+}
+}  // namespace
+
+bool ArcosSimulator::waitDelivered(int timeout_ms) const {
+  return waitQueued(slave_hold_, deliver_target_, timeout_ms);
+}
+
+bool ArcosSimulator::waitReceivable(std::size_t bytes, int timeout_ms) const {
+  return waitQueued(master_, bytes, timeout_ms);
 }
 
 void ArcosSimulator::closeConnection() {

@@ -46,6 +46,7 @@ bool PioneerBase::writeFrame(const arcos::Frame& f) {
   // kilobytes, so a partial write means the link is in trouble: the rest is
   // dropped and the controller's checksum rejects the fragment.
   const IoResult r = port_.write(f.data(), f.size);
+  info_.bytes_written += r.bytes;
   return r.ok() && r.bytes == f.size;
 }
 

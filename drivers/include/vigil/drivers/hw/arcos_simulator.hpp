@@ -98,6 +98,7 @@ struct ArcosSimulatorCounts {
   std::uint64_t bad_length = 0;
   std::uint64_t garbage_bytes = 0;
   std::uint64_t sips = 0;
+  std::uint64_t bytes_written = 0;  // into the pty
   std::uint32_t watchdog_stops = 0;
   std::uint32_t opens = 0;
   std::uint32_t closes = 0;
@@ -126,6 +127,15 @@ class ArcosSimulator {
   // The plant behind the controller (may be swapped between steps; the
   // position counters carry on, as when the robot is carried by hand).
   void setPlant(ArcosPlant* plant);
+
+  // For a lockstep simulation (one thread: nobody reads either end
+  // meanwhile), where simulated time does not wait for the kernel: block up
+  // to timeout_ms until all that the last step() wrote is readable at the
+  // slave (waitDelivered), or until `bytes` are readable here
+  // (waitReceivable: what the host wrote since the last step). True when
+  // they are. Never used by the driver.
+  bool waitDelivered(int timeout_ms) const;
+  bool waitReceivable(std::size_t bytes, int timeout_ms) const;
 
   // ---- Fault injection
   void corruptNextBytes(std::size_t n) { corrupt_left_ += n; }  // XOR 0x5A into the next n bytes sent
@@ -173,7 +183,8 @@ class ArcosSimulator {
   std::string slave_path_;
   arcos::PacketParser parser_;
   ArcosSimulatorCounts counts_{};
-  std::vector<std::uint8_t> out_;  // bytes waiting for the pty to take them
+  std::vector<std::uint8_t> out_;   // bytes waiting for the pty to take them
+  std::size_t deliver_target_ = 0;  // slave input queue length once the last write arrived
 
   State state_ = State::kSync0;
   bool motors_ = false;

@@ -60,6 +60,7 @@ struct PioneerLinkInfo {
   std::uint32_t connects = 0;       // successful handshakes (configure + reconnects)
   std::uint32_t sync_restarts = 0;  // wrong echoes answered with CLOSE + again
   std::uint64_t sips = 0;
+  std::uint64_t bytes_written = 0;
   arcos::PacketParser::Counts parser{};
 };
 
