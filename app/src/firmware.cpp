@@ -475,6 +475,10 @@ void Firmware::finishTeach(std::int64_t now_ns) {
 }
 
 void Firmware::io(std::int64_t now_ns) {
+  // A real base's link (the Pioneer's serial port) does its non-blocking
+  // I/O here, first, so that the file work below cannot delay it: at 20 Hz
+  // the link is serviced every 50 ms (BaseDriver::service()).
+  devices_.base->service(now_ns);
   if (devices_.buttons != nullptr) {
     drivers::ButtonPress p;
     while (devices_.buttons->nextPress(p)) {

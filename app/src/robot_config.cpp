@@ -76,10 +76,20 @@ Expected<RobotConfig> parse(std::string_view toml_text, std::string_view source_
     c.camera_file = resolve(base_dir, rd.string(*camera, "camera", "file", ""));
     c.camera.device = resolve(base_dir, rd.string(*camera, "camera", "device", "")).string();
   }
-  if (const auto* t = rd.table(root, "", "base", false)) {
-    rd.checkKeys(*t, "base", {"backend", "device"});
-    c.base.backend = rd.choice(*t, "base", "backend", c.base.backend, {"sim"});
+  const toml::table* base = rd.table(root, "", "base", false);
+  if (base != nullptr) {
+    const toml::table* t = base;
+    rd.checkKeys(*t, "base", {"backend", "device", "baud", "command_rate_hz", "link_timeout_ms", "use_vel2"});
+    c.base.backend = rd.choice(*t, "base", "backend", c.base.backend, {"sim", "sim-arcos", "pioneer"});
     c.base.device = rd.string(*t, "base", "device", "");
+    // The ARCOS link (docs/drivers-serial.md); read whatever the backend so
+    // that a dump round-trips, used by pioneer and sim-arcos.
+    drivers::hw::PioneerParams& p = c.pioneer;
+    p.baud = rd.integer(*t, "base", "baud", 9600, p.baud);
+    p.command_rate_hz = rd.numberIn(*t, "base", "command_rate_hz", p.command_rate_hz, 1.0, 100.0);
+    p.link_timeout_ns =
+        msToNs(rd.numberIn(*t, "base", "link_timeout_ms", nsToMs(p.link_timeout_ns), 50.0, 10000.0));
+    p.use_vel2 = rd.boolean(*t, "base", "use_vel2", p.use_vel2);
   }
   if (const auto* t = rd.table(root, "", "joystick", false)) {
     rd.checkKeys(*t, "joystick",
@@ -181,6 +191,15 @@ Expected<RobotConfig> parse(std::string_view toml_text, std::string_view source_
       return makeError(at(camera, "device") + ": camera device '" + c.camera.device +
                        "' is not a folder of images");
   }
+  if (drivers::hw::arcos::hostBaudCode(c.pioneer.baud) < 0)
+    return makeError(at(base, "baud") + ": [base] baud must be 9600, 19200, 38400, 57600 or 115200, not " +
+                     std::to_string(c.pioneer.baud));
+  if (c.base.backend == "pioneer" && c.base.device.empty())
+    return makeError(at(base, "device") + ": [base] backend = \"pioneer\" needs device (the serial port)");
+  c.pioneer.device = c.base.device;
+  if (c.baseOverArcos() && fw.tasks.io_hz < 20.0)
+    return makeError(at(base, "backend") + ": [base] backend = \"" + c.base.backend +
+                     "\" needs [tasks] io_hz >= 20 (the io task services the serial link every 50 ms)");
   if (auto m = fw.teleop.validate(); !m)
     return makeError(at(nullptr, "") + ": [joystick]: " + m.error().message);
   if (!c.camera_file.empty()) {
@@ -243,7 +262,9 @@ std::string formatRobotConfig(const RobotConfig& c) {
     << "\nfile = " << tomlString(c.camera_file.string()) << "\ndevice = " << tomlString(c.camera.device)
     << "\n\n";
   o << "[base]\nbackend = " << tomlString(c.base.backend) << "\ndevice = " << tomlString(c.base.device)
-    << "\n\n";
+    << "\nbaud = " << c.pioneer.baud << "\ncommand_rate_hz = " << formatDouble(c.pioneer.command_rate_hz)
+    << "\nlink_timeout_ms = " << formatDouble(nsToMs(c.pioneer.link_timeout_ns))
+    << "\nuse_vel2 = " << b(c.pioneer.use_vel2) << "\n\n";
   const drivers::TeleopMapping& m = fw.teleop;
   o << "[joystick]\nbackend = " << tomlString(c.joystick.backend)
     << "\ndevice = " << tomlString(c.joystick.device) << "\naxis_linear = " << m.axis_linear

@@ -311,6 +311,11 @@ Expected<RunReport> runFirmware(const RobotConfig& config, const RunOptions& opt
   cv::setNumThreads(1);
   if (!config.usesSimulation() && !config.realtime)
     return makeError(config.source.string() + ": [tasks] realtime = false is for simulation only");
+  if (config.base.backend == "pioneer")
+    return makeError(config.source.string() +
+                     ": [base] backend = \"pioneer\" drives a real P3-AT, which needs a real camera "
+                     "backend (not in this build); backend = \"sim-arcos\" drives the simulated world over "
+                     "the same serial protocol");
   if (!config.usesSimulation())
     return makeError(config.source.string() +
                      ": this build drives simulated devices only ([camera] and [base] "

@@ -68,6 +68,7 @@ class SimHardware::LockedBase final : public drivers::BaseDriver {
     return locked([&] { return hw_->base_.health(); });
   }
   std::int64_t commandTimeoutNs() const override { return hw_->base_.commandTimeoutNs(); }
+  // The simulated base needs no servicing (BaseDriver::service()).
 
  private:
   SimHardware* hw_;
@@ -135,6 +136,14 @@ Expected<std::unique_ptr<SimHardware>> SimHardware::create(const RobotConfig& co
   if (auto r = hw->pad_->activate(); !r) return makeError("sim gamepad: " + r.error().message);
   if (auto r = hw->base_.configure(); !r) return makeError("sim base: " + r.error().message);
   if (auto r = hw->base_.activate(); !r) return makeError("sim base: " + r.error().message);
+  if (config.base.backend == "sim-arcos") {
+    auto link = SimArcosLink::create(hw->base_, clock, config.pioneer);
+    if (!link) return makeError(link.error().message);
+    hw->arcos_ = std::move(*link);
+    // Lockstep: the world's step waits for the pty to move the bytes (at
+    // most 5 ms); on threads the tasks' own timing does.
+    hw->arcos_->setLockstep(!config.realtime);
+  }
   return hw;
 }
 
@@ -176,7 +185,7 @@ SimHardware::~SimHardware() = default;
 FirmwareDevices SimHardware::devices() {
   FirmwareDevices d;
   d.camera = camera_.get();
-  d.base = base_link_.get();
+  d.base = arcos_ ? static_cast<drivers::BaseDriver*>(&arcos_->base()) : base_link_.get();
   d.joystick = config_.joystick.backend == "scripted" ? pad_link_.get() : nullptr;
   d.outputs = config_.gpio.backend == "sim" ? &outputs_ : nullptr;
   d.buttons = config_.gpio.backend == "sim" ? &buttons_ : nullptr;
@@ -190,6 +199,7 @@ void SimHardware::step(std::int64_t now_ns) {
     const std::lock_guard<std::mutex> lock(mutex_);
     if (world_time_ns_ >= 0 && now_ns > world_time_ns_)
       base_.step(static_cast<double>(now_ns - world_time_ns_) / static_cast<double>(kNsPerS));
+    if (arcos_) arcos_->step(now_ns);  // the controller's cycle, after the physics
     world_time_ns_ = now_ns;
     if (driving_) pad_->update(base_.truePose(), now_ns);
     pose = base_.truePose();

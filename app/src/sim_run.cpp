@@ -20,6 +20,7 @@
 #include "vigil/app/firmware.hpp"
 #include "vigil/app/route_store.hpp"
 #include "vigil/app/sim_anomaly_score.hpp"
+#include "vigil/app/sim_arcos.hpp"
 #include "vigil/app/sim_plots.hpp"
 #include "vigil/drivers/sim/renderer.hpp"
 #include "vigil/drivers/sim/scripted_gamepad.hpp"
@@ -112,6 +113,7 @@ class ForwardingBase final : public drivers::BaseDriver {
   bool latestOdometry(drivers::BaseOdometry& o) const override { return target_->latestOdometry(o); }
   drivers::BaseHealth health() const override { return target_->health(); }
   std::int64_t commandTimeoutNs() const override { return target_->commandTimeoutNs(); }
+  void service(std::int64_t now_ns) override { target_->service(now_ns); }
 
  private:
   drivers::BaseDriver* target_ = nullptr;
@@ -198,6 +200,18 @@ Expected<SimSummary> runSimulation(const SimOptions& opt) {
   drivers::sim::SimSkidSteerBase* robot = &teach_base;  // the robot in the world now
   ForwardingBase base_link;
   base_link.set(robot);
+  // Over the serial protocol: the firmware drives the world's base through
+  // PioneerBase, a pty and the ARCOS controller simulator.
+  std::unique_ptr<SimArcosLink> arcos;
+  if (opt.base_link == "arcos") {
+    drivers::hw::PioneerParams pioneer = opt.pioneer;
+    auto link = SimArcosLink::create(teach_base, clock, pioneer);
+    if (!link) return makeError(link.error().message);
+    arcos = std::move(*link);
+    base_link.set(&arcos->base());
+  } else if (opt.base_link != "direct") {
+    return makeError("base link must be direct or arcos, not " + opt.base_link);
+  }
 
   std::vector<Pose2D> pad_route;
   for (const auto& p : wp) pad_route.push_back({p.x_m, p.y_m, 0.0});
@@ -336,6 +350,7 @@ Expected<SimSummary> runSimulation(const SimOptions& opt) {
 
   scheduler.add({"world", 100, physics_period, 0}, [&](TimeNs now) {
     robot->step(static_cast<double>(physics_period) / static_cast<double>(kNsPerS));
+    if (arcos) arcos->step(now);  // the controller's cycle
     if (teaching_drive) pad.update(robot->truePose(), now);
   });
   auto spec = [](const TaskEntry& t) {
@@ -420,7 +435,10 @@ Expected<SimSummary> runSimulation(const SimOptions& opt) {
   if (auto r = patrol_base.configure(); !r) return makeError("sim base: " + r.error().message);
   if (auto r = patrol_base.activate(); !r) return makeError("sim base: " + r.error().message);
   robot = &patrol_base;
-  base_link.set(robot);
+  if (arcos)
+    arcos->setRobot(patrol_base);  // the controller's counters carry on (the robot was carried)
+  else
+    base_link.set(robot);
   drivers::sim::Scenario patrol_scenario = teach_scenario;
   patrol_scenario.suitcase = opt.suitcase;
   patrol_scenario.person = opt.person;
@@ -523,6 +541,20 @@ Expected<SimSummary> runSimulation(const SimOptions& opt) {
   m["wall_time_s"] = wall_s;
   m["realtime_factor"] = summary.realtime_factor;
   m["start_offset"] = {{"lateral_m", lateral_m}, {"heading_deg", heading_deg}};
+  m["base_link"] = opt.base_link;
+  if (arcos) {
+    const drivers::hw::PioneerLinkInfo info = arcos->base().linkInfo();
+    const drivers::BaseHealth health = arcos->base().health();
+    m["arcos"] = {{"sips", info.sips},
+                  {"connects", info.connects},
+                  {"bad_checksum", info.parser.bad_checksum},
+                  {"garbage_bytes", info.parser.garbage_bytes},
+                  {"link_timeouts", health.count(drivers::BaseFailure::kLinkTimeout)},
+                  {"protocol_errors", health.count(drivers::BaseFailure::kProtocolError)},
+                  {"controller_packets", arcos->simulator().counts().packets},
+                  {"controller_watchdog_stops", arcos->simulator().counts().watchdog_stops},
+                  {"use_vel2", opt.pioneer.use_vel2}};
+  }
   auto& rf = m["route_following"];
   rf["completed"] = completed;
   rf["convergence_m"] = convergence ? nlohmann::json(*convergence) : nlohmann::json(nullptr);

@@ -70,7 +70,16 @@ TEST(RobotConfig, EachBadFileIsOneLineNamingTheKey) {
       {base + "[cameras]\n", "unknown key 'cameras'"},
       {base + "[safety]\ndeadman_fault = 1\n", "'safety.deadman_fault' must be true or false"},
       {base + "[safety]\ncontrol_miss_limit = 0\n", "'safety.control_miss_limit' must be an integer >= 1"},
-      {base + "[base]\nbackend = \"pioneer\"\n", "'base.backend' must be sim (got 'pioneer')"},
+      {base + "[base]\nbackend = \"serial\"\n", "robot.toml:4:11: 'base.backend' must be"},
+      {base + "[base]\nbackend = \"pioneer\"\n", "[base] backend = \"pioneer\" needs device"},
+      {base + "[base]\nbaud = 14400\n",
+       "robot.toml:4:8: [base] baud must be 9600, 19200, 38400, 57600 or 115200"},
+      {base + "[base]\nbaud = 4800\n", "robot.toml:4:8: 'base.baud' must be an integer >= 9600"},
+      {base + "[base]\nlink_timeout_ms = 5\n", "'base.link_timeout_ms' must be within 50 and 10000"},
+      {base + "[base]\ncommand_rate_hz = 0\n", "'base.command_rate_hz' must be within 1 and 100"},
+      {base + "[base]\nuse_vel2 = \"yes\"\n", "'base.use_vel2' must be true or false"},
+      {base + "[base]\nparity = \"odd\"\n", "robot.toml:4:1: unknown key 'base.parity'"},
+      {base + "[tasks]\nio_hz = 10\n[base]\nbackend = \"sim-arcos\"\n", "needs [tasks] io_hz >= 20"},
       {base + "[camera]\nbackend = \"replay\"\nfile = \"cameras/equirect-360.toml\"\ndevice = "
               "\"/no/such/dir\"\n",
        "camera device '/no/such/dir' is not a folder of images"},
@@ -80,7 +89,8 @@ TEST(RobotConfig, EachBadFileIsOneLineNamingTheKey) {
       {"[robot]\nname = \"x\"\n", "[robot] is missing required key 'route_file'"},
       {"route_file = \n", "robot.toml:1:"},
       {base + "[joystick]\naxis_linear = 99\n", "[joystick]: "},
-      {base + "[navigation]\nstraight_speed_mps = 5\n", "'navigation.straight_speed_mps' must be within 0.01 and 2"},
+      {base + "[navigation]\nstraight_speed_mps = 5\n",
+       "'navigation.straight_speed_mps' must be within 0.01 and 2"},
       {base + "[sim]\nroute = [[1, 2]]\n", "'sim.route' must be [[x, y], ...] with at least two points"},
       {base + "[sim]\nroute = [[1, 2], [3, \"x\"]]\n", "'sim.route' must be"},
   };
@@ -89,6 +99,36 @@ TEST(RobotConfig, EachBadFileIsOneLineNamingTheKey) {
     EXPECT_NE(e.find(c.expected), std::string::npos) << "got: " << e << "\nfor:\n" << c.text;
     EXPECT_EQ(e.find('\n'), std::string::npos) << e;
   }
+}
+
+TEST(RobotConfig, PioneerAndSimArcosBases) {
+  const std::string text = std::string(kMinimal) +
+                           "[base]\nbackend = \"pioneer\"\ndevice = \"/dev/ttyUSB0\"\nbaud = 115200\n"
+                           "command_rate_hz = 10\nlink_timeout_ms = 800\nuse_vel2 = true\n";
+  auto c = parseRobotConfig(text, "robot.toml", kConfigDir);
+  ASSERT_TRUE(c) << c.error().message;
+  EXPECT_EQ(c->base.backend, "pioneer");
+  EXPECT_TRUE(c->baseOverArcos());
+  EXPECT_EQ(c->pioneer.device, "/dev/ttyUSB0");
+  EXPECT_EQ(c->pioneer.baud, 115200);
+  EXPECT_EQ(c->pioneer.command_rate_hz, 10.0);
+  EXPECT_EQ(c->pioneer.link_timeout_ns, 800'000'000);
+  EXPECT_TRUE(c->pioneer.use_vel2);
+  // The dump keeps every key and reads back the same.
+  const std::string dumped = vigil::app::formatRobotConfig(*c);
+  auto back = parseRobotConfig(dumped, "dump.toml", "/");
+  ASSERT_TRUE(back) << back.error().message << "\n" << dumped;
+  EXPECT_EQ(back->pioneer.baud, 115200);
+  EXPECT_EQ(back->pioneer.link_timeout_ns, 800'000'000);
+  EXPECT_TRUE(back->pioneer.use_vel2);
+  EXPECT_EQ(back->base.device, "/dev/ttyUSB0");
+  // The simulated world behind the ARCOS simulator is a simulation.
+  auto arcos =
+      parseRobotConfig(std::string(kMinimal) + "[base]\nbackend = \"sim-arcos\"\n", "robot.toml", kConfigDir);
+  ASSERT_TRUE(arcos) << arcos.error().message;
+  EXPECT_TRUE(arcos->usesSimulation());
+  EXPECT_TRUE(arcos->baseOverArcos());
+  EXPECT_EQ(arcos->pioneer.baud, 38400);  // the P3-AT's rate by default
 }
 
 TEST(RobotConfig, DumpReadsBackIntoTheSameConfiguration) {

@@ -4,6 +4,8 @@
 //             [--lighting none|dim|lamp-off] [--reference-spacing max|7cm]
 //             [--odometry-scale S] [--lateral-offset M] [--heading-offset DEG]
 //             [--anomaly-method dense|sparse|diff|robust|none]
+//             [--base direct|arcos [--vel2]]  (arcos: the firmware drives the world's base
+//             over the real serial protocol, PioneerBase -> pty -> ARCOS simulator)
 #include <algorithm>
 #include <iostream>
 #include <memory>
@@ -39,6 +41,8 @@ struct SimCliOptions {
   bool record = false;
   std::string anomaly_method;
   std::string anomaly_config;
+  std::string base_link = "direct";
+  bool vel2 = false;
 };
 
 int runSim(const SimCliOptions& cli) {
@@ -72,6 +76,10 @@ int runSim(const SimCliOptions& cli) {
   opt.auto_gain = !cli.fixed_exposure;
   opt.export_dataset = cli.export_dataset;
   opt.record = cli.record;
+  if (cli.base_link != "direct" && cli.base_link != "arcos")
+    return badInput(kName, "--base must be direct or arcos, got " + cli.base_link);
+  opt.base_link = cli.base_link;
+  opt.pioneer.use_vel2 = cli.vel2;
   if (!cli.anomaly_config.empty()) {
     auto loaded = loadAnomalyConfig(cli.anomaly_config);
     if (!loaded) return badInput(kName, loaded.error().message);
@@ -102,6 +110,13 @@ int runSim(const SimCliOptions& cli) {
     std::cout << "  never converged (lateral max " << 100.0 * rf["lateral_max_m_all"].get<double>()
               << " cm)\n";
   std::cout << "  " << result->realtime_factor << "x real time; results in " << cli.out << "\n";
+  if (result->metrics.contains("arcos")) {
+    const auto& a = result->metrics["arcos"];
+    std::cout << "  over ARCOS: " << a["sips"].get<std::uint64_t>() << " SIPs, "
+              << a["controller_packets"].get<std::uint64_t>() << " packets to the controller, "
+              << a["protocol_errors"].get<std::uint32_t>() << " protocol errors, "
+              << a["link_timeouts"].get<std::uint32_t>() << " link timeouts\n";
+  }
   if (!opt.anomaly_method.empty()) {
     std::cout << "  anomaly (" << opt.anomaly_method << "): " << result->alarms << " alarm(s)";
     if (opt.suitcase) std::cout << ", " << result->suitcase_alarms << " on the suitcase";
@@ -139,6 +154,10 @@ Command addSimCommand(CLI::App& app) {
                   "Anomaly task: diff | sparse | dense | robust | none (default: the configuration's)");
   sub->add_option("--anomaly-config", opt->anomaly_config,
                   "Anomaly detection file (default: the built-in values, as config/anomaly.toml)");
+  sub->add_option("--base", opt->base_link,
+                  "direct | arcos (the base behind the ARCOS serial protocol on a pty)")
+      ->capture_default_str();
+  sub->add_flag("--vel2", opt->vel2, "With --base arcos: wheel speeds (VEL2) instead of VEL + RVEL");
   sub->add_flag("--fixed-exposure", opt->fixed_exposure,
                 "No automatic gain: lighting changes reach the images");
   return {sub, [opt] { return runSim(*opt); }};

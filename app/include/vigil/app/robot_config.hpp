@@ -12,7 +12,13 @@
 //               allowed; false: lockstep, simulation only)
 //   [camera]    backend = "sim" | "replay"; file (camera model, config/cameras;
 //               required for replay); device (replay: a folder of images)
-//   [base]      backend = "sim"
+//   [base]      backend = "sim" | "sim-arcos" | "pioneer"; device (pioneer: the
+//               serial port, e.g. /dev/ttyUSB0); the ARCOS link (pioneer and
+//               sim-arcos, docs/drivers-serial.md): baud (9600 | 19200 | 38400 |
+//               57600 | 115200, HOSTBAUD after the handshake), command_rate_hz
+//               (1-100), link_timeout_ms (50-10000), use_vel2. sim-arcos: the
+//               simulated world's base behind an ARCOS controller simulator on
+//               a pty, driven through the Pioneer driver (needs io_hz >= 20).
 //   [joystick]  backend = "scripted" | "none"; the teleop profile: axis_linear,
 //               axis_angular, scale_linear, scale_angular, enable_button (the
 //               deadman), deadzone
@@ -38,6 +44,7 @@
 #include <vector>
 
 #include "vigil/app/firmware.hpp"
+#include "vigil/drivers/hw/pioneer_base.hpp"
 #include "vigil/dsp/expected.hpp"
 
 namespace vigil::app {
@@ -70,11 +77,15 @@ struct RobotConfig {
   std::filesystem::path anomaly_file;  // empty: built-in values
   DeviceConfig camera{"sim", ""};
   DeviceConfig base{"sim", ""};
+  drivers::hw::PioneerParams pioneer;  // [base] backend = "pioneer" | "sim-arcos" (device: base.device)
   DeviceConfig joystick{"scripted", ""};
   DeviceConfig gpio{"sim", ""};
   SimWorldConfig sim;
 
-  bool usesSimulation() const { return camera.backend == "sim" || base.backend == "sim"; }
+  bool usesSimulation() const {
+    return camera.backend == "sim" || base.backend == "sim" || base.backend == "sim-arcos";
+  }
+  bool baseOverArcos() const { return base.backend == "pioneer" || base.backend == "sim-arcos"; }
 };
 
 Expected<RobotConfig> parseRobotConfig(std::string_view toml, std::string_view source_name,

@@ -21,6 +21,7 @@
 
 #include "vigil/app/firmware.hpp"
 #include "vigil/app/robot_config.hpp"
+#include "vigil/app/sim_arcos.hpp"
 #include "vigil/drivers/sim/renderer.hpp"
 #include "vigil/drivers/sim/scripted_gamepad.hpp"
 #include "vigil/drivers/sim/sim_gpio.hpp"
@@ -84,8 +85,11 @@ class SimHardware {
   drivers::sim::Scenario patrol_scenario_;
   std::unique_ptr<drivers::sim::WorldRenderer> renderer_;  // world thread only
 
-  mutable std::mutex mutex_;  // guards base_, pad_, front_
+  mutable std::mutex mutex_;  // guards base_, pad_, front_, arcos_'s simulator
   drivers::sim::SimSkidSteerBase base_;
+  // [base] backend = "sim-arcos": base_ behind the ARCOS simulator on a pty,
+  // the firmware's base is the Pioneer driver (after base_: destroyed first).
+  std::unique_ptr<SimArcosLink> arcos_;
   std::unique_ptr<drivers::sim::ScriptedGamepad> pad_;
   drivers::sim::Pose2D route_start_{};
   cv::Mat back_, front_;  // rendered frame; front_ is what grab() copies

@@ -13,6 +13,7 @@
 
 #include "vigil/app/camera_config.hpp"
 #include "vigil/app/firmware.hpp"
+#include "vigil/drivers/hw/pioneer_base.hpp"
 #include "vigil/dsp/expected.hpp"
 #include "vigil/dsp/route_model.hpp"
 
@@ -57,6 +58,13 @@ struct SimOptions {
   // The simulated operator presses the reset button this long after each
   // ALARM begins (lamps and siren off, back to PATROL); < 0: never.
   double operator_reset_s = 3.0;
+  // How the firmware reaches the world's base: "direct" (the BaseDriver of
+  // the simulated base) or "arcos" (the real serial protocol: PioneerBase
+  // -> pty -> ARCOS controller simulator -> the same simulated base; see
+  // docs/drivers-serial.md). `pioneer` sets the driver for "arcos" (its
+  // device is the pty).
+  std::string base_link = "direct";
+  drivers::hw::PioneerParams pioneer;
 };
 
 struct SimSummary {
