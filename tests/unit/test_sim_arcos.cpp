@@ -13,7 +13,10 @@
 #include <string>
 
 #include "test_data.hpp"
+#include "vigil/app/sim_arcos.hpp"
 #include "vigil/app/sim_run.hpp"
+#include "vigil/drivers/sim/sim_skid_steer_base.hpp"
+#include "vigil/rtos/clock.hpp"
 
 namespace {
 
@@ -70,6 +73,55 @@ void expectWithin20Percent(double arcos, double direct, const char* what) {
 }
 
 }  // namespace
+
+// The link alone (every build): the world's base driven through the
+// driver, the pty and the simulator; the robot swapped under the controller
+// (carried) without an odometry jump.
+TEST(SimArcos, WorldBaseBehindTheControllerSimulator) {
+  vigil::rtos::ManualClock clock(0);
+  auto params = vigil::drivers::sim::SimSkidSteerParams::ideal();
+  vigil::drivers::sim::SimSkidSteerBase robot(params, clock);
+  ASSERT_TRUE(robot.configure());
+  ASSERT_TRUE(robot.activate());
+  auto link = vigil::app::SimArcosLink::create(robot, clock, {});
+  ASSERT_TRUE(link) << link.error().message;
+  vigil::drivers::BaseDriver& base = (*link)->base();
+  auto run = [&](vigil::drivers::sim::SimSkidSteerBase& r, double v, double w, int steps) {
+    for (int i = 0; i < steps; ++i) {  // 10 ms world steps, io every 50 ms, control every ~66 ms
+      clock.advance(10'000'000);
+      const std::int64_t now = clock.now();
+      r.step(0.01);
+      (*link)->step(now);
+      if (i % 7 == 0) base.send({now, v, w});
+      if (i % 5 == 0) base.service(now);
+    }
+  };
+  run(robot, 0.3, 0.0, 400);  // 4 s
+  run(robot, 0.0, 0.0, 200);
+  vigil::drivers::BaseOdometry o;
+  ASSERT_TRUE(base.latestOdometry(o));
+  EXPECT_GT(o.x_m, 0.5);
+  EXPECT_NEAR(o.x_m, robot.truePose().x_m, 0.005);  // ideal base: odometry = truth, to a millimetre
+  EXPECT_NEAR(o.heading_rad, 0.0, 0.002);
+  EXPECT_TRUE(o.motors_enabled);
+  // Carried: a new robot elsewhere; the controller's counters carry on.
+  auto moved = params;
+  moved.start_pose = {5.0, 5.0, 1.0};
+  vigil::drivers::sim::SimSkidSteerBase other(moved, clock);
+  ASSERT_TRUE(other.configure());
+  ASSERT_TRUE(other.activate());
+  (*link)->setRobot(other);
+  run(other, 0.0, 0.0, 50);
+  vigil::drivers::BaseOdometry still;
+  ASSERT_TRUE(base.latestOdometry(still));
+  EXPECT_NEAR(still.x_m, o.x_m, 0.002);
+  run(other, 0.2, 0.0, 300);
+  ASSERT_TRUE(base.latestOdometry(still));
+  EXPECT_GT(still.x_m, o.x_m + 0.3);
+  EXPECT_GT(other.trueDistanceM(), 0.3);
+  EXPECT_EQ(base.health().count(vigil::drivers::BaseFailure::kProtocolError), 0U);
+  EXPECT_EQ(base.health().count(vigil::drivers::BaseFailure::kLinkTimeout), 0U);
+}
 
 TEST(SimArcos, PatrolOverTheSerialProtocolFollowsTheRouteLikeTheDirectBackend) {
   if (!vigil::test::kOptimisedBuild) GTEST_SKIP() << "closed-loop patrols run in the release tree";
