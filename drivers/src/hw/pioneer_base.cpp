@@ -203,15 +203,17 @@ Expected<void> PioneerBase::activate() {
 
 Expected<void> PioneerBase::deactivate() {
   if (auto r = lifecycle_.checkDeactivate("pioneer"); !r) return r;
-  motors_wanted_ = false;
-  lifecycle_.commit(LifecycleState::kInactive);
   if (linked()) {
+    // Stop, then motors off; with the link down there is nothing to tell
+    // (the controller's watchdog has stopped it).
     bool ok = params_.use_vel2 ? writeFrame(arcos::commandInt(Command::kVel2, 0))
                                : writeFrame(arcos::commandInt(Command::kVel, 0)) &&
                                      writeFrame(arcos::commandInt(Command::kRvel, 0));
     ok = writeFrame(arcos::commandInt(Command::kEnable, 0)) && ok;
     if (!ok) return makeError("pioneer " + params_.device + ": deactivate: stop / ENABLE 0 not written");
   }
+  motors_wanted_ = false;
+  lifecycle_.commit(LifecycleState::kInactive);
   return {};
 }
 
