@@ -13,10 +13,17 @@
 #include <string>
 
 #include "test_data.hpp"
+#include "vigil/app/firmware.hpp"
 #include "vigil/app/sim_arcos.hpp"
 #include "vigil/app/sim_run.hpp"
+#include "vigil/drivers/sim/scripted_gamepad.hpp"
+#include "vigil/drivers/sim/sim_camera.hpp"
+#include "vigil/drivers/sim/sim_gpio.hpp"
 #include "vigil/drivers/sim/sim_skid_steer_base.hpp"
 #include "vigil/rtos/clock.hpp"
+#include "vigil/rtos/lockstep_scheduler.hpp"
+
+#include <opencv2/core.hpp>
 
 namespace {
 
@@ -121,6 +128,94 @@ TEST(SimArcos, WorldBaseBehindTheControllerSimulator) {
   EXPECT_GT(other.trueDistanceM(), 0.3);
   EXPECT_EQ(base.health().count(vigil::drivers::BaseFailure::kProtocolError), 0U);
   EXPECT_EQ(base.health().count(vigil::drivers::BaseFailure::kLinkTimeout), 0U);
+}
+
+// The firmware teaching over the serial link when the link goes silent: the
+// driver reports the link lost within its timeout, the safety task sees the
+// odometry go stale and stops the mission (SAFE_STOP, "base link silent"),
+// the controller's watchdog stops the robot (it cannot hear the stop), and
+// the driver reconnects when the controller talks again.
+TEST(SimArcos, SilentLinkStopsTheRobotAndTheDriverRecovers) {
+  using vigil::app::MissionInput;
+  using vigil::app::MissionState;
+  using vigil::rtos::kNsPerMs;
+  using vigil::rtos::TimeNs;
+  vigil::rtos::ManualClock clock(0);
+  vigil::drivers::sim::SimSkidSteerBase robot(vigil::drivers::sim::SimSkidSteerParams::ideal(), clock);
+  ASSERT_TRUE(robot.configure());
+  ASSERT_TRUE(robot.activate());
+  auto link = vigil::app::SimArcosLink::create(robot, clock, {});
+  ASSERT_TRUE(link) << link.error().message;
+  vigil::drivers::hw::PioneerBase& base = (*link)->base();
+  vigil::drivers::sim::ScriptedGamepad pad({{0.0, 0.0, 0.0}, {20.0, 0.0, 0.0}},
+                                           vigil::drivers::TeleopMapping{}, {});
+  ASSERT_TRUE(pad.configure());
+  ASSERT_TRUE(pad.activate());
+  cv::Mat texture(480, 640, CV_8UC3);
+  cv::randu(texture, 0, 255);
+  vigil::drivers::sim::SimCamera camera([&](TimeNs, cv::Mat& image) { texture.copyTo(image); }, clock,
+                                        "test camera");
+  vigil::drivers::sim::SimGpioOutputs outputs;
+  vigil::app::FirmwareParams params;
+  params.camera = vigil::app::simulatedCamera();
+  const auto dir = vigil::test::scratchDir("sim_arcos_silent");
+  params.route_file = dir / "route.vgr";
+  params.anomaly.enabled = false;
+  auto created = vigil::app::Firmware::create(params, {&camera, &base, &pad, &outputs});
+  ASSERT_TRUE(created) << created.error().message;
+  vigil::app::Firmware& fw = **created;
+  vigil::rtos::LockstepScheduler scheduler(clock);
+  scheduler.add({"world", 100, 10 * kNsPerMs, 0}, [&](TimeNs now) {
+    robot.step(0.01);
+    (*link)->step(now);
+    pad.update(robot.truePose(), now);
+  });
+  scheduler.add({"control", 90, 66'666'667, 0}, [&](TimeNs now) {
+    fw.control(now);
+    fw.controlFinished(now, clock.now());
+  });
+  scheduler.add({"safety", 80, 20 * kNsPerMs, 0}, [&](TimeNs now) { fw.safety(now); });
+  scheduler.add({"io", 50, 50 * kNsPerMs, 0}, [&](TimeNs now) { fw.io(now); });
+  auto runFor = [&](TimeNs dt) { scheduler.runUntil(clock.now() + dt); };
+
+  runFor(500 * kNsPerMs);
+  fw.press(MissionInput::kTeachButton, clock.now());
+  ASSERT_EQ(fw.state(), MissionState::kTeach);
+  runFor(4000 * kNsPerMs);
+  ASSERT_GT(robot.trueLinearMps(), 0.1) << "the scripted operator drives, over the serial link";
+
+  const TimeNs silent_from = clock.now();
+  (*link)->simulator().goSilent(silent_from, 4000 * kNsPerMs);
+  std::optional<TimeNs> safe_stop, link_lost;
+  while (clock.now() < silent_from + 1000 * kNsPerMs) {
+    runFor(10 * kNsPerMs);
+    if (!safe_stop && fw.state() == MissionState::kSafeStop) safe_stop = clock.now();
+    if (!link_lost && base.health().count(vigil::drivers::BaseFailure::kLinkTimeout) > 0)
+      link_lost = clock.now();
+  }
+  ASSERT_TRUE(safe_stop.has_value());
+  ASSERT_TRUE(link_lost.has_value());
+  std::cout << "silent link: SAFE_STOP after " << (*safe_stop - silent_from) / kNsPerMs
+            << " ms, link timeout after " << (*link_lost - silent_from) / kNsPerMs << " ms\n";
+  EXPECT_LE(*safe_stop - silent_from, 500 * kNsPerMs);  // base_timeout 300 ms + the last SIP's age + a period
+  EXPECT_NE(fw.transitions().back().detail.view().find("base link silent"), std::string::npos)
+      << fw.transitions().back().detail.view();
+  EXPECT_LE(*link_lost - silent_from, 650 * kNsPerMs);  // link_timeout 500 ms + the last SIP's age + a period
+  EXPECT_EQ(base.health().level, vigil::drivers::HealthLevel::kFailed);
+  // The controller hears nothing: its 2 s watchdog stops the robot.
+  runFor(2500 * kNsPerMs);
+  EXPECT_EQ(robot.trueLinearMps(), 0.0);
+  EXPECT_EQ((*link)->simulator().counts().watchdog_stops, 1U);
+  // The controller talks again: the driver reconnects, the odometry is fresh.
+  runFor(3000 * kNsPerMs);
+  EXPECT_TRUE(base.linked());
+  EXPECT_EQ(base.health().level, vigil::drivers::HealthLevel::kOk);
+  EXPECT_EQ(base.linkInfo().connects, 2U);
+  vigil::drivers::BaseOdometry o;
+  ASSERT_TRUE(base.latestOdometry(o));
+  EXPECT_GT(o.stamp_ns, clock.now() - 200 * kNsPerMs);
+  EXPECT_TRUE((*link)->simulator().motorsEnabled());  // ENABLE again after the reconnect
+  EXPECT_EQ(robot.trueLinearMps(), 0.0);              // and SAFE_STOP keeps it still
 }
 
 TEST(SimArcos, PatrolOverTheSerialProtocolFollowsTheRouteLikeTheDirectBackend) {
