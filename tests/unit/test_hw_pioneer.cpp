@@ -424,3 +424,19 @@ TEST(PioneerBase, NoHeapAllocationOnThePeriodicPath) {
   EXPECT_EQ(allocations, 0U);
   EXPECT_GT(o.x_m, 0.0);
 }
+
+TEST(PioneerBase, SonarReadingsAreToleratedAndHostBaudFollowsTheConfiguration) {
+  PioneerParams p;
+  p.baud = 115200;
+  ArcosSimulatorParams sp;
+  sp.sonars = {{0, 1500}, {3, 420}, {7, 5000}};
+  PioneerRig rig("sonar", p, sp);
+  rig.up();
+  const BaseCommand forward{0, 0.2, 0.0};
+  rig.run(1 * kNsPerS, &forward);
+  EXPECT_EQ(rig.sim.hostBaud(), 115200);
+  EXPECT_EQ(rig.base->linkInfo().baud, 115200);
+  EXPECT_GE(rig.base->linkInfo().sips, 10U);
+  EXPECT_EQ(rig.base->health().count(BaseFailure::kProtocolError), 0U);
+  EXPECT_NEAR(rig.odometry().x_m, rig.sim.plantState().x_m, 0.03);
+}
