@@ -18,6 +18,12 @@ add_library(vigil::drivers_hw ALIAS vigil_drivers_hw)
 target_include_directories(vigil_drivers_hw PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include
                                                    ${PROJECT_SOURCE_DIR}/dsp/include)
 target_link_libraries(vigil_drivers_hw PUBLIC vigil_rtos_shim)
+# The GPIO backend talks to the GPIO character device through libgpiod 1.6
+# (Debian 12's libgpiod-dev; protocols.md §3). libgpiod.a ships too, for
+# the static binaries of the kernel test guest.
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(VIGIL_LIBGPIOD REQUIRED IMPORTED_TARGET libgpiod)
+target_link_libraries(vigil_drivers_hw PUBLIC PkgConfig::VIGIL_LIBGPIOD)
 vigil_target_warnings(vigil_drivers_hw)
 
 file(GLOB VIGIL_DRIVERS_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cpp
