@@ -161,9 +161,9 @@ Expected<void> GpiodBackend::deactivate() {
 
 void GpiodBackend::allOff() {
   for (std::size_t i = 0; i < kGpioOutputCount; ++i) {
+    driven_[i] = false;
     if (output_lines_[i] == nullptr) continue;
     if (::gpiod_line_set_value(output_lines_[i], 0) < 0) ++health_.set_failures;
-    driven_[i] = false;
   }
 }
 
