@@ -19,11 +19,14 @@ target_include_directories(vigil_drivers_hw PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/i
                                                    ${PROJECT_SOURCE_DIR}/dsp/include)
 target_link_libraries(vigil_drivers_hw PUBLIC vigil_rtos_shim)
 # The GPIO backend talks to the GPIO character device through libgpiod 1.6
-# (Debian 12's libgpiod-dev; protocols.md §3). libgpiod.a ships too, for
-# the static binaries of the kernel test guest.
+# (Debian 12's libgpiod-dev; protocols.md §3). Linked by name, not through
+# pkg-config's imported target (which names libgpiod.so by path), so that
+# the kernel tests' -static link takes libgpiod.a (tests/kernel/CMakeLists.txt).
 find_package(PkgConfig REQUIRED)
-pkg_check_modules(VIGIL_LIBGPIOD REQUIRED IMPORTED_TARGET libgpiod)
-target_link_libraries(vigil_drivers_hw PUBLIC PkgConfig::VIGIL_LIBGPIOD)
+pkg_check_modules(VIGIL_LIBGPIOD REQUIRED libgpiod)
+target_link_libraries(vigil_drivers_hw PUBLIC ${VIGIL_LIBGPIOD_LIBRARIES})
+target_link_directories(vigil_drivers_hw PUBLIC ${VIGIL_LIBGPIOD_LIBRARY_DIRS})
+target_include_directories(vigil_drivers_hw PUBLIC ${VIGIL_LIBGPIOD_INCLUDE_DIRS})
 vigil_target_warnings(vigil_drivers_hw)
 
 file(GLOB VIGIL_DRIVERS_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cpp

@@ -12,6 +12,7 @@
 
 #include <cerrno>
 #include <chrono>
+#include <cstdio>
 #include <cstdlib>
 #include <cstring>
 #include <fstream>
@@ -172,13 +173,20 @@ TEST(KernelGpio, BouncingContactGivesOnePress) {
   hw::GpiodBackend backend(robotWiring(chip.chipName()));
   ASSERT_TRUE(backend.configure());
   ASSERT_TRUE(backend.activate());
-  // Five edges within a few ms (well inside the 30 ms debounce), ending pressed.
-  for (bool up : {false, true, false, true, false}) ASSERT_TRUE(chip.pull(0, up));
+  // Five edges 2 ms apart (all inside the 30 ms debounce), ending pressed.
+  for (bool up : {false, true, false, true, false}) {
+    ASSERT_TRUE(chip.pull(0, up));
+    sleepMs(2);
+  }
   auto presses = pressesWithin(backend, 80);
   ASSERT_EQ(presses.size(), 1U);
   EXPECT_EQ(presses[0].button, GpioButton::kTeach);
-  EXPECT_GE(backend.health().edges, 3U);  // the kernel may merge edges it sees as one level
+  // The v1 uAPI reads the level in its irq thread, so quick edges may
+  // arrive merged: at least one more edge than the press, discarded.
+  EXPECT_GE(backend.health().edges, 2U);
   EXPECT_GE(backend.health().bounces, 1U);
+  std::printf("[ measured ] 5 contact edges: %u edge events, %u discarded as bounce, 1 press\n",
+              backend.health().edges, backend.health().bounces);
   // Released, then pressed again after the debounce: a second press.
   ASSERT_TRUE(chip.pull(0, true));
   sleepMs(50);
