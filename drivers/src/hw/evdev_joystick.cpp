@@ -17,7 +17,7 @@ constexpr const char* kDevice = "evdev joystick";
 // Bit `bit` of a kernel bitmap as EVIOCGBIT / EVIOCGKEY return it.
 bool testBit(std::span<const std::uint8_t> bits, unsigned bit) {
   const std::size_t byte = bit / 8U;
-  return byte < bits.size() && ((bits[byte] >> (bit % 8U)) & 1U) != 0;
+  return byte < bits.size() && ((static_cast<unsigned>(bits[byte]) >> (bit % 8U)) & 1U) != 0;
 }
 }  // namespace
 
@@ -243,7 +243,7 @@ bool EvdevJoystick::tryOpen(std::int64_t now_ns) {
   if (::ioctl(fd_, EVIOCGBIT(EV_ABS, abs_bits.size()), abs_bits.data()) >= 0) {
     for (std::size_t i = 0; i < kJoystickAxes; ++i) {
       input_absinfo info{};
-      if (testBit(abs_bits, kEvdevAxisCodes[i]) && ::ioctl(fd_, EVIOCGABS(kEvdevAxisCodes[i]), &info) >= 0) {
+      if (testBit(abs_bits, kEvdevAxisCodes[i]) && ::ioctl(fd_, EVIOCGABS(static_cast<unsigned>(kEvdevAxisCodes[i])), &info) >= 0) {
         ranges[i] = {true, info.minimum, info.maximum, info.flat};
       }
     }
@@ -269,7 +269,7 @@ bool EvdevJoystick::readDeviceState(std::int64_t now_ns) {
   for (std::size_t i = 0; i < kJoystickAxes; ++i) {
     if (!machine_.ranges()[i].present) continue;
     input_absinfo info{};
-    if (::ioctl(fd_, EVIOCGABS(kEvdevAxisCodes[i]), &info) < 0) return false;
+    if (::ioctl(fd_, EVIOCGABS(static_cast<unsigned>(kEvdevAxisCodes[i])), &info) < 0) return false;
     raw[i] = info.value;
   }
   std::array<std::uint8_t, (KEY_MAX + 8) / 8> keys{};
