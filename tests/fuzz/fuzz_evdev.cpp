@@ -45,7 +45,9 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
     now += 1000;
     if (machine.feed(event, now) == hw::EvdevStateMachine::Result::kResyncNeeded) {
       std::array<std::int32_t, vigil::drivers::kJoystickAxes> raw{};
-      for (std::size_t i = 0; i < raw.size(); ++i) raw[i] = event.value * static_cast<std::int32_t>(i + 1);
+      for (std::size_t i = 0; i < raw.size(); ++i)
+        raw[i] =
+            static_cast<std::int32_t>(static_cast<std::uint32_t>(event.value) * (i + 1));  // wraps, defined
       std::array<std::uint8_t, (KEY_MAX + 8) / 8> keys{};
       std::memcpy(keys.data(), data + at, std::min(keys.size(), sizeof(event)));
       keys[BTN_SOUTH / 8] = static_cast<std::uint8_t>(event.code);
