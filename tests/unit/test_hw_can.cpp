@@ -9,6 +9,7 @@
 #include <cmath>
 #include <vector>
 
+#include "allocation_counter.hpp"
 #include "vigil/drivers/hw/agilex_can_base.hpp"
 #include "vigil/drivers/hw/agilex_protocol.hpp"
 #include "vigil/rtos/clock.hpp"
@@ -388,4 +389,23 @@ TEST(AgilexCanBase, RefusesWithoutTheInterfaceAndCountsRejectedCommands) {
   BaseOdometry odometry;
   EXPECT_FALSE(base.latestOdometry(odometry));
   base.service(2000);  // unconfigured: nothing happens, nothing crashes
+}
+
+TEST(AgilexProtocol, SteadyStateDoesNotAllocate) {
+  Loop loop;
+  loop.run(300 * kMs, true, BaseCommand{0, 0.3, 0.1});
+  hw::SeqlockCell<BaseOdometry> cell;
+  vigil::test::AllocationScope scope;
+  // One second of the io task's work: frames in, odometry, 0x111 out,
+  // bus-off and back, the hand-off to the control task.
+  for (int i = 0; i < 100; ++i) {
+    loop.step(true, BaseCommand{0, 0.3, 0.1});
+    if (i == 50) loop.driver.onFrame(errorFrame(CAN_ERR_BUSOFF), loop.now);
+    if (i == 60) loop.driver.onFrame(errorFrame(CAN_ERR_RESTARTED), loop.now);
+    cell.store(loop.driver.odometry());
+    BaseOdometry read;
+    ASSERT_TRUE(cell.load(read));
+    (void)loop.driver.health();
+  }
+  EXPECT_EQ(scope.count(), 0U);
 }

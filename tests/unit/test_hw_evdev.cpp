@@ -10,6 +10,7 @@
 #include <string>
 #include <vector>
 
+#include "allocation_counter.hpp"
 #include "vigil/drivers/hw/evdev_joystick.hpp"
 #include "vigil/drivers/joystick.hpp"
 #include "vigil/rtos/clock.hpp"
@@ -227,4 +228,22 @@ TEST(EvdevJoystick, AFileIsNotAPad) {
   hw::EvdevJoystick pad(config, clock);
   EXPECT_FALSE(pad.configure());
   unlink(path);
+}
+
+TEST(EvdevStateMachine, FeedingDoesNotAllocate) {
+  hw::EvdevStateMachine machine;
+  machine.setRanges(padRanges());
+  machine.setConnected(true, 0);
+  hw::SeqlockCell<JoystickState> cell;
+  std::array<std::int32_t, vigil::drivers::kJoystickAxes> raw{};
+  std::array<std::uint8_t, (KEY_MAX + 8) / 8> keys{};
+  vigil::test::AllocationScope scope;
+  for (int i = 0; i < 1000; ++i) {
+    machine.feed(ev(EV_ABS, ABS_Y, i * 30), i);
+    machine.feed(ev(EV_KEY, BTN_SOUTH, i % 2), i);
+    if (i % 100 == 7) machine.feed(ev(EV_SYN, SYN_DROPPED, 0), i);
+    if (machine.feed(ev(EV_SYN, SYN_REPORT, 0), i) == Result::kResyncNeeded) machine.resync(raw, keys, i);
+    cell.store(machine.state());
+  }
+  EXPECT_EQ(scope.count(), 0U);
 }
