@@ -243,7 +243,8 @@ bool EvdevJoystick::tryOpen(std::int64_t now_ns) {
   if (::ioctl(fd_, EVIOCGBIT(EV_ABS, abs_bits.size()), abs_bits.data()) >= 0) {
     for (std::size_t i = 0; i < kJoystickAxes; ++i) {
       input_absinfo info{};
-      if (testBit(abs_bits, kEvdevAxisCodes[i]) && ::ioctl(fd_, EVIOCGABS(static_cast<unsigned>(kEvdevAxisCodes[i])), &info) >= 0) {
+      if (testBit(abs_bits, kEvdevAxisCodes[i]) &&
+          ::ioctl(fd_, EVIOCGABS(static_cast<unsigned>(kEvdevAxisCodes[i])), &info) >= 0) {
         ranges[i] = {true, info.minimum, info.maximum, info.flat};
       }
     }
