@@ -60,7 +60,7 @@ void readRobust(Reader& rd, const toml::table& t, dsp::RobustAnomalyParams& p) {
                 "chroma_threshold",      "chroma_min_sum",   "brightness_threshold",  "colour_threshold",
                 "min_evidence_fraction", "gain_cell",        "gain_median_cells",     "gain_support_cells",
                 "gain_support_log",      "score_window",     "opening_size",          "min_blob_area",
-                "ignore_bottom_rows"});
+                "ignore_bottom_rows",    "seed_threshold",   "grow_threshold",        "min_seed_pixels"});
   p.max_disparity = rd.integer(t, "robust", "max_disparity", 0, p.max_disparity);
   p.normalise.window = rd.integer(t, "robust", "normalise_window", 1, p.normalise.window);
   p.normalise.sigma_floor = toFloat(rd.number(t, "robust", "normalise_sigma_floor", p.normalise.sigma_floor));
@@ -82,6 +82,9 @@ void readRobust(Reader& rd, const toml::table& t, dsp::RobustAnomalyParams& p) {
   p.opening_size = rd.integer(t, "robust", "opening_size", 1, p.opening_size);
   p.min_blob_area = rd.integer(t, "robust", "min_blob_area", 0, p.min_blob_area);
   p.ignore_bottom_rows = rd.integer(t, "robust", "ignore_bottom_rows", 0, p.ignore_bottom_rows);
+  p.seed_threshold = rd.number(t, "robust", "seed_threshold", p.seed_threshold);
+  p.grow_threshold = rd.number(t, "robust", "grow_threshold", p.grow_threshold);
+  p.min_seed_pixels = rd.integer(t, "robust", "min_seed_pixels", 1, p.min_seed_pixels);
 }
 
 void readTracker(Reader& rd, const toml::table& t, dsp::ParticleTrackerParams& p) {

@@ -47,7 +47,7 @@ template <int C>
 void scorePairs(const cv::Mat& reference, const cv::Mat& live, const cv::Mat& z_ref, const cv::Mat& z_live,
                 const cv::Mat& log_ratio, const cv::Mat& gain, const cv::Mat& disparity,
                 const cv::Mat& occluded, const RobustAnomalyParams& params, cv::Mat& pair_score,
-                cv::Mat& evidence) {
+                cv::Mat& pair_colour, cv::Mat& evidence) {
   const float inv_structure = static_cast<float>(1.0 / params.structure_threshold);
   const bool use_chroma = C == 3 && params.chroma_threshold > 0.0;
   const float inv_chroma = use_chroma ? static_cast<float>(1.0 / params.chroma_threshold) : 0.0f;
@@ -56,6 +56,9 @@ void scorePairs(const cv::Mat& reference, const cv::Mat& live, const cv::Mat& z_
   const float inv_brightness = use_brightness ? static_cast<float>(1.0 / params.brightness_threshold) : 0.0f;
   const bool use_colour = params.colour_threshold > 0.0;
   const float inv_colour = use_colour ? static_cast<float>(1.0 / params.colour_threshold) : 0.0f;
+  // With hysteresis the colour test only grows blobs (pair_colour); the
+  // seeds stay structure and chromaticity, which a lamp's pool keeps.
+  const bool colour_grows = use_colour && params.seed_threshold > 0.0;
   const int w = reference.cols;
   for (int y = 0; y < reference.rows; ++y) {
     const auto* ref = reference.ptr<std::uint8_t>(y);
@@ -67,9 +70,11 @@ void scorePairs(const cv::Mat& reference, const cv::Mat& live, const cv::Mat& z_
     const auto* d = disparity.ptr<std::int16_t>(y);
     const auto* occ = occluded.ptr<std::uint8_t>(y);
     auto* out = pair_score.ptr<float>(y);
+    auto* col = colour_grows ? pair_colour.ptr<float>(y) : nullptr;
     auto* ev = evidence.ptr<std::uint8_t>(y);
     std::fill(ev, ev + w, std::uint8_t{0});
     std::fill(out, out + w, 0.0f);  // not Mat::setTo: it allocates a scalar buffer per call
+    if (col != nullptr) std::fill(col, col + w, 0.0f);
     for (int x = 0; x < w; ++x) {
       if (occ[x] != 0) continue;
       const int xl = x - d[x];
@@ -104,11 +109,15 @@ void scorePairs(const cv::Mat& reference, const cv::Mat& live, const cv::Mat& z_
         float dist = 0.0f;
         for (int c = 0; c < C; ++c) dist += std::abs(static_cast<float>(a[c]) - k * static_cast<float>(b[c]));
         if constexpr (C == 1) dist *= 3.0f;
-        // With the colour test on, it alone decides the change; structure
-        // and chromaticity are then only the evidence clean() asks of a blob
-        // (measured: their partial scores added to it doubled the false
-        // positives in the lab).
-        s = dist * inv_colour;
+        if (colour_grows) {
+          col[xl] = dist * inv_colour;
+        } else {
+          // Without hysteresis the colour test alone decides the change;
+          // structure and chromaticity are then only the evidence clean()
+          // asks of a blob (measured: their partial scores added to it
+          // doubled the false positives in the lab).
+          s = dist * inv_colour;
+        }
       }
       out[xl] = s;
     }
@@ -230,6 +239,14 @@ Expected<RobustStereoDetector> RobustStereoDetector::create(const RobustAnomalyP
                                    {"opening size", params.opening_size}})
     if (size < 1 || size > 127 || size % 2 == 0)
       return makeError(std::string(what) + " must be odd, 1..127, got " + std::to_string(size));
+  if (!(params.seed_threshold >= 0.0 && params.seed_threshold <= 100.0))
+    return makeError("seed threshold must be in [0, 100] (0 = off), got " + std::to_string(params.seed_threshold));
+  if (!(params.grow_threshold > 0.0 && params.grow_threshold <= 100.0) ||
+      (params.seed_threshold > 0.0 && params.grow_threshold > params.seed_threshold))
+    return makeError("grow threshold must be in (0, 100] and at most the seed threshold, got " +
+                     std::to_string(params.grow_threshold));
+  if (params.min_seed_pixels < 1)
+    return makeError("minimum seed pixels must be >= 1, got " + std::to_string(params.min_seed_pixels));
   if (params.min_blob_area < 0)
     return makeError("minimum blob area must be >= 0, got " + std::to_string(params.min_blob_area));
   // Validate the DP costs at the largest range this detector may be given.
@@ -254,6 +271,7 @@ void RobustStereoDetector::prepare(const cv::Mat& live, const cv::Mat& reference
     blob_pixels_.reserve(live.total());
   }
   pair_score_.create(live.size(), CV_32FC1);
+  pair_colour_.create(live.size(), CV_32FC1);
   evidence_.create(live.size(), CV_8UC1);
   log_ratio_.create(live.size(), CV_32FC1);
   gain_.create(live.size(), CV_32FC1);
@@ -265,6 +283,7 @@ void RobustStereoDetector::prepare(const cv::Mat& live, const cv::Mat& reference
   cell_gain_.resize(cells);
   neighbourhood_.reserve(static_cast<std::size_t>(params_.gain_median_cells * params_.gain_median_cells));
   change_.create(live.size(), CV_8UC1);
+  combined_.create(live.size(), CV_32FC1);
   normalise(live, grey_live_, z_live_, z8_live_);
 }
 
@@ -385,16 +404,29 @@ void RobustStereoDetector::changeAgainst(const cv::Mat& live, const cv::Mat& ref
   }
   if (live.channels() == 3)
     scorePairs<3>(reference, live, z_ref_, z_live_, log_ratio_, gain_, disparity_, occluded_, params_,
-                  pair_score_, evidence_);
+                  pair_score_, pair_colour_, evidence_);
   else
     scorePairs<1>(reference, live, z_ref_, z_live_, log_ratio_, gain_, disparity_, occluded_, params_,
-                  pair_score_, evidence_);
+                  pair_score_, pair_colour_, evidence_);
   boxMean(pair_score_, params_.score_window, column_sum_, score_);
   change.create(live.size(), CV_8UC1);
-  cv::compare(score_, 1.0, change, cv::CMP_GT);
+  if (!hysteresis()) {
+    cv::compare(score_, 1.0, change, cv::CMP_GT);
+    return;
+  }
+  const auto grow = static_cast<float>(params_.grow_threshold);
+  const bool colour = params_.colour_threshold > 0.0;
+  if (colour) boxMean(pair_colour_, params_.score_window, column_sum_, colour_score_);
+  for (int y = 0; y < live.rows; ++y) {
+    const auto* sc = score_.ptr<float>(y);
+    const auto* cs = colour ? colour_score_.ptr<float>(y) : nullptr;
+    auto* out = change.ptr<std::uint8_t>(y);
+    for (int x = 0; x < live.cols; ++x)
+      out[x] = sc[x] > grow || (cs != nullptr && cs[x] > 1.0f) ? 255 : 0;
+  }
 }
 
-void RobustStereoDetector::clean(cv::Mat& mask) {
+void RobustStereoDetector::clean(const cv::Mat& combined, cv::Mat& mask) {
   mask.create(change_.size(), CV_8UC1);
   for (int y = std::max(0, change_.rows - params_.ignore_bottom_rows); y < change_.rows; ++y)
     std::fill(change_.ptr<std::uint8_t>(y), change_.ptr<std::uint8_t>(y) + change_.cols, std::uint8_t{0});
@@ -404,7 +436,7 @@ void RobustStereoDetector::clean(cv::Mat& mask) {
   } else {
     change_.copyTo(mask);
   }
-  if (params_.min_blob_area <= 1) return;
+  if (params_.min_blob_area <= 1 && !hysteresis()) return;
   // Drop 8-connected blobs smaller than min_blob_area: flood fill with the
   // member stacks (reserved at the image size, so nothing allocates). 255 =
   // not yet visited, 1 = in the blob being filled.
@@ -439,9 +471,16 @@ void RobustStereoDetector::clean(cv::Mat& mask) {
     }
     int evidence = 0;
     for (const int p : blob_pixels_) evidence += evidence_.data[p] != 0 ? 1 : 0;
+    int seeds = 0;
+    if (hysteresis()) {
+      const auto seed = static_cast<float>(params_.seed_threshold);
+      const auto* c = combined.ptr<float>(0);
+      CV_Assert(combined.isContinuous());
+      for (const int p : blob_pixels_) seeds += c[p] > seed ? 1 : 0;
+    }
     const auto area = static_cast<int>(blob_pixels_.size());
     const bool keep =
-        area >= params_.min_blob_area &&
+        area >= params_.min_blob_area && (!hysteresis() || seeds >= params_.min_seed_pixels) &&
         static_cast<double>(evidence) >= params_.min_evidence_fraction * static_cast<double>(area);
     for (const int p : blob_pixels_) m[p] = keep ? 2 : 0;
   }
@@ -451,7 +490,7 @@ void RobustStereoDetector::clean(cv::Mat& mask) {
 void RobustStereoDetector::detect(const cv::Mat& live, const cv::Mat& reference, cv::Mat& mask) {
   prepare(live, reference);
   changeAgainst(live, reference, change_);
-  clean(mask);
+  clean(score_, mask);
 }
 
 void RobustStereoDetector::detectBracketed(const cv::Mat& live, const cv::Mat& reference,
@@ -459,11 +498,18 @@ void RobustStereoDetector::detectBracketed(const cv::Mat& live, const cv::Mat& r
   CV_Assert(other_reference.type() == reference.type() && other_reference.size() == reference.size());
   prepare(live, reference);
   changeAgainst(live, other_reference, change_other_);
+  if (hysteresis()) score_.copyTo(combined_);  // same size and type: no allocation
   changeAgainst(live, reference, change_);  // last, so score() is against `reference`
   // An anomaly differs from both references; what differs from one only is
   // that reference's misalignment or parallax.
   cv::bitwise_and(change_, change_other_, change_);
-  clean(mask);
+  if (hysteresis())
+    for (int y = 0; y < combined_.rows; ++y) {
+      auto* c = combined_.ptr<float>(y);
+      const auto* s = score_.ptr<float>(y);
+      for (int x = 0; x < combined_.cols; ++x) c[x] = std::min(c[x], s[x]);
+    }
+  clean(combined_, mask);
 }
 
 }  // namespace vigil::dsp

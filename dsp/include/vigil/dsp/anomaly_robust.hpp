@@ -81,6 +81,9 @@ struct RobustAnomalyParams {
   // Colour change after the light (ours): the dense method's Manhattan RGB
   // distance of the matched pair with the live pixel divided by the gain
   // field, e^-G; the distance at which the score reaches 1; 0 = off.
+  // Without hysteresis (seed_threshold 0) it replaces the score; with it,
+  // a pixel whose colour score exceeds 1 is a candidate that a blob may grow
+  // into, never a seed.
   double colour_threshold = 0.0;
   // A blob is kept only if at least this fraction of its pixels changed in
   // structure or colour by themselves (without the brightness term): the
@@ -97,6 +100,19 @@ struct RobustAnomalyParams {
   // with fewer pixels than min_blob_area are dropped (0 = keep all).
   int opening_size = 5;
   int min_blob_area = 250;
+  // Hysteresis (0 = off: the one threshold above, score > 1). With it on, a
+  // pixel is a candidate where its score (with two references, the smaller
+  // of the two) exceeds grow_threshold; after the opening, a candidate blob
+  // is kept only if at least min_seed_pixels of its pixels score above
+  // seed_threshold (and it has min_blob_area pixels). Measured on the simulated exports: an
+  // object's outline or colour gives a few strong pixels while the rest of
+  // it scores well above the background but below 1, and anomaly-free
+  // frames, the dimmed and lamp-off ones included, rarely exceed 1.8
+  // anywhere; so a high seed level finds small objects that the 250 px
+  // blob filter dropped and the low growth level fills them.
+  double seed_threshold = 0.0;
+  double grow_threshold = 1.0;
+  int min_seed_pixels = 1;
   // Rows at the bottom of the panorama left out (0 = none): the floor right
   // around the robot, where the parallax of a patterned floor exceeds any
   // disparity bound and nothing the robot must report is only there.
@@ -149,7 +165,10 @@ class RobustStereoDetector final : public AnomalyDetector {
   cv::Mat disparity_;
   cv::Mat occluded_;
   cv::Mat pair_score_;
+  cv::Mat pair_colour_;   // the colour test's score per pair (hysteresis only)
+  cv::Mat colour_score_;  // its window mean
   cv::Mat score_;
+  cv::Mat combined_;  // CV_32FC1: the score the masks threshold (bracketed: min of both)
   cv::Mat change_;
   cv::Mat change_other_;
   cv::Mat opened_;
@@ -165,7 +184,10 @@ class RobustStereoDetector final : public AnomalyDetector {
   void estimateGain();
   // The change mask of live against one reference (before cleaning).
   void changeAgainst(const cv::Mat& live, const cv::Mat& reference, cv::Mat& change);
-  void clean(cv::Mat& mask);
+  bool hysteresis() const { return params_.seed_threshold > 0.0; }
+  // Opening, bottom rows, blob filter; `combined` is the score the seeds
+  // are taken from (hysteresis only).
+  void clean(const cv::Mat& combined, cv::Mat& mask);
 };
 
 }  // namespace vigil::dsp
