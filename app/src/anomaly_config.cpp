@@ -60,7 +60,9 @@ void readRobust(Reader& rd, const toml::table& t, dsp::RobustAnomalyParams& p) {
                 "chroma_threshold",      "chroma_min_sum",   "brightness_threshold",  "colour_threshold",
                 "min_evidence_fraction", "gain_cell",        "gain_median_cells",     "gain_support_cells",
                 "gain_support_log",      "score_window",     "opening_size",          "min_blob_area",
-                "ignore_bottom_rows",    "seed_threshold",   "grow_threshold",        "min_seed_pixels"});
+                "ignore_bottom_rows",    "seed_threshold",   "grow_threshold",        "min_seed_pixels",
+                "grow_into_bottom_rows", "colour_seed_threshold",
+                "chroma_neighbourhood"});
   p.max_disparity = rd.integer(t, "robust", "max_disparity", 0, p.max_disparity);
   p.normalise.window = rd.integer(t, "robust", "normalise_window", 1, p.normalise.window);
   p.normalise.sigma_floor = toFloat(rd.number(t, "robust", "normalise_sigma_floor", p.normalise.sigma_floor));
@@ -85,6 +87,9 @@ void readRobust(Reader& rd, const toml::table& t, dsp::RobustAnomalyParams& p) {
   p.seed_threshold = rd.number(t, "robust", "seed_threshold", p.seed_threshold);
   p.grow_threshold = rd.number(t, "robust", "grow_threshold", p.grow_threshold);
   p.min_seed_pixels = rd.integer(t, "robust", "min_seed_pixels", 1, p.min_seed_pixels);
+  p.grow_into_bottom_rows = rd.boolean(t, "robust", "grow_into_bottom_rows", p.grow_into_bottom_rows);
+  p.colour_seed_threshold = rd.number(t, "robust", "colour_seed_threshold", p.colour_seed_threshold);
+  p.chroma_neighbourhood = rd.boolean(t, "robust", "chroma_neighbourhood", p.chroma_neighbourhood);
 }
 
 void readTracker(Reader& rd, const toml::table& t, dsp::ParticleTrackerParams& p) {

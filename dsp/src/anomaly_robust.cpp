@@ -32,6 +32,32 @@ void toGrey(const cv::Mat& image, cv::Mat& grey) {
   }
 }
 
+// Chromaticity (B, G, R) / (B + G + R) per pixel of a colour image, or
+// kNoChroma where B + G + R < min_sum (the chromaticity of dark pixels is
+// noise): the neighbourhood chroma test's lookup.
+const std::array<float, 766> kInverse = [] {  // 1 / (R+G+B), no division per pixel
+  std::array<float, 766> t{};
+  for (std::size_t v = 1; v < t.size(); ++v) t[v] = 1.0f / static_cast<float>(v);
+  return t;
+}();
+constexpr float kNoChroma = 100.0f;  // any L1 distance to it exceeds the largest real one, 2
+void toChroma(const cv::Mat& image, int min_sum, cv::Mat& chroma) {
+  chroma.create(image.size(), CV_32FC3);
+  for (int y = 0; y < image.rows; ++y) {
+    const auto* in = image.ptr<std::uint8_t>(y);
+    auto* out = chroma.ptr<float>(y);
+    for (int x = 0; x < 3 * image.cols; x += 3) {
+      const int sum = in[x] + in[x + 1] + in[x + 2];
+      if (sum < min_sum || sum == 0) {
+        out[x] = out[x + 1] = out[x + 2] = kNoChroma;
+        continue;
+      }
+      const float inv = kInverse[static_cast<std::size_t>(sum)];
+      for (int c = 0; c < 3; ++c) out[x + c] = static_cast<float>(in[x + c]) * inv;
+    }
+  }
+}
+
 // ln(v + 8) for every grey level: the brightness term's log ratio. The
 // offset keeps the ratio of near-black pixels (noise) from exploding.
 const std::array<float, 256> kLogOffset = [] {
@@ -45,13 +71,15 @@ const std::array<float, 256> kLogOffset = [] {
 // in §4.2).
 template <int C>
 void scorePairs(const cv::Mat& reference, const cv::Mat& live, const cv::Mat& z_ref, const cv::Mat& z_live,
-                const cv::Mat& log_ratio, const cv::Mat& gain, const cv::Mat& disparity,
-                const cv::Mat& occluded, const RobustAnomalyParams& params, cv::Mat& pair_score,
-                cv::Mat& pair_colour, cv::Mat& evidence) {
+                const cv::Mat& log_ratio, const cv::Mat& gain, const cv::Mat& gain_k, const cv::Mat& disparity,
+                const cv::Mat& occluded, const RobustAnomalyParams& params, const cv::Mat& chroma_ref,
+                const cv::Mat& chroma_live, cv::Mat& pair_score, cv::Mat& pair_colour, cv::Mat& evidence) {
   const float inv_structure = static_cast<float>(1.0 / params.structure_threshold);
   const bool use_chroma = C == 3 && params.chroma_threshold > 0.0;
   const float inv_chroma = use_chroma ? static_cast<float>(1.0 / params.chroma_threshold) : 0.0f;
   const int min_sum = params.chroma_min_sum;
+  const bool chroma_search = use_chroma && params.chroma_neighbourhood;
+  const int h = reference.rows;
   const bool use_brightness = params.brightness_threshold > 0.0;
   const float inv_brightness = use_brightness ? static_cast<float>(1.0 / params.brightness_threshold) : 0.0f;
   const bool use_colour = params.colour_threshold > 0.0;
@@ -67,6 +95,7 @@ void scorePairs(const cv::Mat& reference, const cv::Mat& live, const cv::Mat& z_
     const auto* zl = z_live.ptr<float>(y);
     const auto* lr = log_ratio.ptr<float>(y);
     const auto* gn = gain.ptr<float>(y);
+    const auto* gk = use_colour ? gain_k.ptr<float>(y) : nullptr;
     const auto* d = disparity.ptr<std::int16_t>(y);
     const auto* occ = occluded.ptr<std::uint8_t>(y);
     auto* out = pair_score.ptr<float>(y);
@@ -79,7 +108,24 @@ void scorePairs(const cv::Mat& reference, const cv::Mat& live, const cv::Mat& z_
       if (occ[x] != 0) continue;
       const int xl = x - d[x];
       float s = std::abs(zr[x] - zl[xl]) * inv_structure;
-      if (use_chroma) {
+      if (chroma_search) {
+        // The live pixel's chromaticity against the nearest of its
+        // partner's and the two above and below: the DP aligns the rows
+        // only, and the floor near the robot moves vertically too when the
+        // robot is off the taught path; a patterned carpet then changes
+        // colour pixel by pixel while an object's colour is near none of the
+        // reference's. (The 3 x 3 neighbourhood was slower and found less:
+        // lab total 0.62 against 0.56.)
+        const float* b = chroma_live.ptr<float>(y) + 3 * xl;
+        if (b[0] < kNoChroma) {
+          float best = kNoChroma;
+          for (int yy = std::max(0, y - 1); yy <= std::min(h - 1, y + 1); ++yy) {
+            const float* a = chroma_ref.ptr<float>(yy) + 3 * x;
+            best = std::min(best, std::abs(a[0] - b[0]) + std::abs(a[1] - b[1]) + std::abs(a[2] - b[2]));
+          }
+          if (best <= 2.0f) s += best * inv_chroma;
+        }
+      } else if (use_chroma) {
         const std::uint8_t* a = ref + 3 * x;
         const std::uint8_t* b = liv + 3 * xl;
         const int sum_a = a[0] + a[1] + a[2];
@@ -103,7 +149,7 @@ void scorePairs(const cv::Mat& reference, const cv::Mat& live, const cv::Mat& z_
       if (use_colour) {
         // The dense method's Manhattan RGB test (§4.2) after taking the
         // lighting out: live / g ~ reference where only the light changed.
-        const float k = std::exp(-gn[xl]);
+        const float k = gk[xl];  // e^-G, interpolated between the cells' (no exp per pixel)
         const std::uint8_t* a = ref + C * x;
         const std::uint8_t* b = liv + C * xl;
         float dist = 0.0f;
@@ -275,16 +321,20 @@ void RobustStereoDetector::prepare(const cv::Mat& live, const cv::Mat& reference
   evidence_.create(live.size(), CV_8UC1);
   log_ratio_.create(live.size(), CV_32FC1);
   gain_.create(live.size(), CV_32FC1);
+  gain_k_.create(live.size(), CV_32FC1);
   const int cell = params_.gain_cell;
   const auto cells =
       static_cast<std::size_t>(((live.cols + cell - 1) / cell) * ((live.rows + cell - 1) / cell));
   cell_values_.reserve(std::max(static_cast<std::size_t>(cell * cell), cells));
   cell_median_.resize(cells);
   cell_gain_.resize(cells);
+  cell_gain_k_.resize(cells);
   neighbourhood_.reserve(static_cast<std::size_t>(params_.gain_median_cells * params_.gain_median_cells));
   change_.create(live.size(), CV_8UC1);
   combined_.create(live.size(), CV_32FC1);
+  combined_colour_.create(live.size(), CV_32FC1);
   normalise(live, grey_live_, z_live_, z8_live_);
+  if (live.channels() == 3 && params_.chroma_neighbourhood) toChroma(live, params_.chroma_min_sum, chroma_live_);
 }
 
 void RobustStereoDetector::normalise(const cv::Mat& image, cv::Mat& grey, cv::Mat& z, cv::Mat& z8) {
@@ -304,19 +354,41 @@ void RobustStereoDetector::estimateGain() {
   const int gw = (w + cell - 1) / cell;
   const int gh = (h + cell - 1) / cell;
   const float kNone = std::numeric_limits<float>::quiet_NaN();
+  // Cell medians from a histogram of the log ratio (kGainBins bins over
+  // [-kGainRange, kGainRange], linear within the bin): nth_element over
+  // every cell's values was most of the colour test's time (measured: the
+  // bracketed call 1.8x the structure-only one).
+  constexpr int kGainBins = 128;
+  constexpr float kGainRange = 3.0f;
+  constexpr float kBinWidth = 2.0f * kGainRange / static_cast<float>(kGainBins);
+  constexpr float kInvBinWidth = 1.0f / kBinWidth;
+  std::array<int, kGainBins> histogram{};
   for (int cy = 0; cy < gh; ++cy)
     for (int cx = 0; cx < gw; ++cx) {
-      cell_values_.clear();
+      histogram.fill(0);
+      int count = 0;
       for (int y = cy * cell; y < std::min(h, (cy + 1) * cell); ++y) {
         const auto* l = log_ratio_.ptr<float>(y);
-        for (int x = cx * cell; x < std::min(w, (cx + 1) * cell); ++x)
-          if (!std::isnan(l[x])) cell_values_.push_back(l[x]);
+        for (int x = cx * cell; x < std::min(w, (cx + 1) * cell); ++x) {
+          if (std::isnan(l[x])) continue;
+          const int bin = static_cast<int>((std::clamp(l[x], -kGainRange, kGainRange) + kGainRange) * kInvBinWidth);
+          ++histogram[static_cast<std::size_t>(std::min(bin, kGainBins - 1))];
+          ++count;
+        }
       }
       float median = kNone;
-      if (cell_values_.size() * 4 >= static_cast<std::size_t>(cell * cell)) {  // a quarter matched at least
-        const auto mid = cell_values_.begin() + static_cast<std::ptrdiff_t>(cell_values_.size() / 2);
-        std::nth_element(cell_values_.begin(), mid, cell_values_.end());
-        median = *mid;
+      if (count * 4 >= cell * cell) {  // a quarter matched at least
+        const float half = 0.5f * static_cast<float>(count);
+        int below = 0;
+        for (int b = 0; b < kGainBins; ++b) {
+          const int in = histogram[static_cast<std::size_t>(b)];
+          if (static_cast<float>(below + in) >= half) {
+            const float t = in > 0 ? (half - static_cast<float>(below)) / static_cast<float>(in) : 0.5f;
+            median = -kGainRange + (static_cast<float>(b) + t) * kBinWidth;
+            break;
+          }
+          below += in;
+        }
       }
       cell_median_[static_cast<std::size_t>(cy * gw + cx)] = median;
     }
@@ -358,7 +430,12 @@ void RobustStereoDetector::estimateGain() {
         g = *mid;
       }
       cell_gain_[static_cast<std::size_t>(cy * gw + cx)] = g;
+      cell_gain_k_[static_cast<std::size_t>(cy * gw + cx)] = std::exp(-g);
     }
+  // Only what the enabled tests read: G for the brightness term, e^-G for
+  // the colour test (two bilinear passes over the image otherwise).
+  const bool with_gain = params_.brightness_threshold > 0.0;
+  const bool with_k = params_.colour_threshold > 0.0;
   const float inv_cell = 1.0f / static_cast<float>(cell);
   for (int y = 0; y < h; ++y) {
     const float fy =
@@ -366,7 +443,8 @@ void RobustStereoDetector::estimateGain() {
     const int y0 = std::min(static_cast<int>(fy), gh - 1);
     const int y1 = std::min(y0 + 1, gh - 1);
     const float ty = fy - static_cast<float>(y0);
-    auto* out = gain_.ptr<float>(y);
+    auto* out = with_gain ? gain_.ptr<float>(y) : nullptr;
+    auto* out_k = with_k ? gain_k_.ptr<float>(y) : nullptr;
     for (int x = 0; x < w; ++x) {
       float fx = (static_cast<float>(x) + 0.5f) * inv_cell - 0.5f;
       if (fx < 0.0f) fx += static_cast<float>(gw);
@@ -374,8 +452,13 @@ void RobustStereoDetector::estimateGain() {
       const int x1 = (x0 + 1) % gw;
       const float tx = fx - static_cast<float>(x0);
       auto at = [&](int gx, int gy) { return cell_gain_[static_cast<std::size_t>(gy * gw + gx)]; };
-      out[x] = (1.0f - ty) * ((1.0f - tx) * at(x0, y0) + tx * at(x1, y0)) +
+      if (out != nullptr)
+        out[x] = (1.0f - ty) * ((1.0f - tx) * at(x0, y0) + tx * at(x1, y0)) +
                ty * ((1.0f - tx) * at(x0, y1) + tx * at(x1, y1));
+      auto at_k = [&](int gx, int gy) { return cell_gain_k_[static_cast<std::size_t>(gy * gw + gx)]; };
+      if (out_k != nullptr)
+        out_k[x] = (1.0f - ty) * ((1.0f - tx) * at_k(x0, y0) + tx * at_k(x1, y0)) +
+                 ty * ((1.0f - tx) * at_k(x0, y1) + tx * at_k(x1, y1));
     }
   }
 }
@@ -385,7 +468,7 @@ void RobustStereoDetector::changeAgainst(const cv::Mat& live, const cv::Mat& ref
   // Reference as the left image (docs/algorithms.md §6): d per reference
   // pixel, its partner at x - d in the live image.
   stereo_.compute(z8_ref_, z8_live_, disparity_, occluded_);
-  if (params_.brightness_threshold > 0.0 || params_.colour_threshold > 0.0) {
+  if ((params_.brightness_threshold > 0.0 || params_.colour_threshold > 0.0) && !reuse_gain_) {
     // Log ratio of every matched pair, at the live pixel.
     for (int y = 0; y < live.rows; ++y) {
       const auto* gr = grey_ref_.ptr<std::uint8_t>(y);
@@ -402,12 +485,14 @@ void RobustStereoDetector::changeAgainst(const cv::Mat& live, const cv::Mat& ref
     }
     estimateGain();
   }
-  if (live.channels() == 3)
-    scorePairs<3>(reference, live, z_ref_, z_live_, log_ratio_, gain_, disparity_, occluded_, params_,
-                  pair_score_, pair_colour_, evidence_);
-  else
-    scorePairs<1>(reference, live, z_ref_, z_live_, log_ratio_, gain_, disparity_, occluded_, params_,
-                  pair_score_, pair_colour_, evidence_);
+  if (live.channels() == 3) {
+    if (params_.chroma_neighbourhood) toChroma(reference, params_.chroma_min_sum, chroma_ref_);
+    scorePairs<3>(reference, live, z_ref_, z_live_, log_ratio_, gain_, gain_k_, disparity_, occluded_, params_,
+                  chroma_ref_, chroma_live_, pair_score_, pair_colour_, evidence_);
+  } else {
+    scorePairs<1>(reference, live, z_ref_, z_live_, log_ratio_, gain_, gain_k_, disparity_, occluded_, params_,
+                  chroma_ref_, chroma_live_, pair_score_, pair_colour_, evidence_);
+  }
   boxMean(pair_score_, params_.score_window, column_sum_, score_);
   change.create(live.size(), CV_8UC1);
   if (!hysteresis()) {
@@ -421,6 +506,10 @@ void RobustStereoDetector::changeAgainst(const cv::Mat& live, const cv::Mat& ref
     const auto* sc = score_.ptr<float>(y);
     const auto* cs = colour ? colour_score_.ptr<float>(y) : nullptr;
     auto* out = change.ptr<std::uint8_t>(y);
+    // The colour test on its window mean alone: requiring the pixel's own
+    // pair as well trimmed the object's rim but dropped the live pixels the
+    // DP left unmatched inside objects (measured: corridor total 0.13 ->
+    // 0.20).
     for (int x = 0; x < live.cols; ++x)
       out[x] = sc[x] > grow || (cs != nullptr && cs[x] > 1.0f) ? 255 : 0;
   }
@@ -428,8 +517,10 @@ void RobustStereoDetector::changeAgainst(const cv::Mat& live, const cv::Mat& ref
 
 void RobustStereoDetector::clean(const cv::Mat& combined, cv::Mat& mask) {
   mask.create(change_.size(), CV_8UC1);
-  for (int y = std::max(0, change_.rows - params_.ignore_bottom_rows); y < change_.rows; ++y)
-    std::fill(change_.ptr<std::uint8_t>(y), change_.ptr<std::uint8_t>(y) + change_.cols, std::uint8_t{0});
+  const int seed_rows = std::max(0, change_.rows - params_.ignore_bottom_rows);  // rows that may seed
+  if (!hysteresis() || !params_.grow_into_bottom_rows)
+    for (int y = seed_rows; y < change_.rows; ++y)
+      std::fill(change_.ptr<std::uint8_t>(y), change_.ptr<std::uint8_t>(y) + change_.cols, std::uint8_t{0});
   if (params_.opening_size > 1) {
     squareMinMax<true>(change_, params_.opening_size, morph_tmp_, opened_);
     squareMinMax<false>(opened_, params_.opening_size, morph_tmp_, mask);
@@ -476,7 +567,11 @@ void RobustStereoDetector::clean(const cv::Mat& combined, cv::Mat& mask) {
       const auto seed = static_cast<float>(params_.seed_threshold);
       const auto* c = combined.ptr<float>(0);
       CV_Assert(combined.isContinuous());
-      for (const int p : blob_pixels_) seeds += c[p] > seed ? 1 : 0;
+      const int seed_end = seed_rows * w;
+      const auto colour_seed = static_cast<float>(params_.colour_seed_threshold);
+      const float* cc = colourSeeds() ? combined_colour_.ptr<float>(0) : nullptr;
+      for (const int p : blob_pixels_)
+        seeds += p < seed_end && (c[p] > seed || (cc != nullptr && cc[p] > colour_seed)) ? 1 : 0;
     }
     const auto area = static_cast<int>(blob_pixels_.size());
     const bool keep =
@@ -490,6 +585,7 @@ void RobustStereoDetector::clean(const cv::Mat& combined, cv::Mat& mask) {
 void RobustStereoDetector::detect(const cv::Mat& live, const cv::Mat& reference, cv::Mat& mask) {
   prepare(live, reference);
   changeAgainst(live, reference, change_);
+  if (colourSeeds()) colour_score_.copyTo(combined_colour_);
   clean(score_, mask);
 }
 
@@ -497,9 +593,18 @@ void RobustStereoDetector::detectBracketed(const cv::Mat& live, const cv::Mat& r
                                            const cv::Mat& other_reference, cv::Mat& mask) {
   CV_Assert(other_reference.type() == reference.type() && other_reference.size() == reference.size());
   prepare(live, reference);
+  reuse_gain_ = false;
   changeAgainst(live, other_reference, change_other_);
-  if (hysteresis()) score_.copyTo(combined_);  // same size and type: no allocation
+  // Both references were taught under the same light: the gain field of the
+  // live frame against the first serves the second (it was 10 % of the
+  // bracketed call's time).
+  reuse_gain_ = true;
+  if (hysteresis()) {
+    score_.copyTo(combined_);  // same size and type: no allocation
+    if (colourSeeds()) colour_score_.copyTo(combined_colour_);
+  }
   changeAgainst(live, reference, change_);  // last, so score() is against `reference`
+  reuse_gain_ = false;
   // An anomaly differs from both references; what differs from one only is
   // that reference's misalignment or parallax.
   cv::bitwise_and(change_, change_other_, change_);
@@ -508,6 +613,10 @@ void RobustStereoDetector::detectBracketed(const cv::Mat& live, const cv::Mat& r
       auto* c = combined_.ptr<float>(y);
       const auto* s = score_.ptr<float>(y);
       for (int x = 0; x < combined_.cols; ++x) c[x] = std::min(c[x], s[x]);
+      if (!colourSeeds()) continue;
+      auto* cc = combined_colour_.ptr<float>(y);
+      const auto* cs = colour_score_.ptr<float>(y);
+      for (int x = 0; x < combined_.cols; ++x) cc[x] = std::min(cc[x], cs[x]);
     }
   clean(combined_, mask);
 }

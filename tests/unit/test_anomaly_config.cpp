@@ -69,6 +69,12 @@ TEST(AnomalyConfig, ShippedFileEqualsTheBuiltInDefaults) {
   EXPECT_EQ(b.min_blob_area, db.min_blob_area);
   EXPECT_DOUBLE_EQ(b.colour_threshold, db.colour_threshold);
   EXPECT_EQ(b.ignore_bottom_rows, db.ignore_bottom_rows);
+  EXPECT_EQ(b.chroma_neighbourhood, db.chroma_neighbourhood);
+  EXPECT_DOUBLE_EQ(b.seed_threshold, db.seed_threshold);
+  EXPECT_DOUBLE_EQ(b.grow_threshold, db.grow_threshold);
+  EXPECT_EQ(b.min_seed_pixels, db.min_seed_pixels);
+  EXPECT_EQ(b.grow_into_bottom_rows, db.grow_into_bottom_rows);
+  EXPECT_DOUBLE_EQ(b.colour_seed_threshold, db.colour_seed_threshold);
   EXPECT_EQ(r->tracker.particles, d.tracker.particles);
   EXPECT_EQ(r->tracker.window, d.tracker.window);
   EXPECT_DOUBLE_EQ(r->tracker.roulette_fraction, d.tracker.roulette_fraction);

@@ -206,6 +206,8 @@ TEST(RobustAnomaly, RejectsBadParameters) {
   EXPECT_TRUE(rejects([](RobustAnomalyParams& p) { p.min_blob_area = -1; }));
   EXPECT_TRUE(rejects([](RobustAnomalyParams& p) { p.max_disparity = 400; }));
   EXPECT_TRUE(rejects([](RobustAnomalyParams& p) { p.stereo.occlusion_cost = 0; }));
+  EXPECT_TRUE(rejects([](RobustAnomalyParams& p) { p.grow_threshold = 2.0; }));  // above the seed level
+  EXPECT_TRUE(rejects([](RobustAnomalyParams& p) { p.min_seed_pixels = 0; }));
   EXPECT_FALSE(rejects([](RobustAnomalyParams&) {}));
 }
 
@@ -264,11 +266,21 @@ TEST(RobustAnomaly, MiddleburyPastedBoxIsPartlyFound) {
   detector.detect(withBox(p.right, box, 5), p.left, mask);
   std::printf("robust, tsukuba pasted box: recall %.3f, %d pixels flagged outside\n", recall(mask, box),
               outside(mask, box));
-  // Measured 0.62 at the defaults tuned on the simulated datasets (dense:
-  // 0.97): the thresholds that keep lamp-off frames empty also lose part of
-  // a box whose colour is close to Tsukuba's (docs/anomaly.md "Robust").
-  EXPECT_GE(recall(mask, box), 0.6);
-  EXPECT_LE(outside(mask, box), box.area() / 10);
+  // Measured 0.998 with hysteresis (0.62 with the one threshold and the
+  // 250 px blob filter before it; dense: 0.97).
+  EXPECT_GE(recall(mask, box), 0.95);
+  // Outside the box: the 5 x 5 score window grows the blob by up to 2 px
+  // (the evaluation's truth ignores a 1 px band), plus what the parallax
+  // alone flags here, which MiddleburyParallaxPairFlagsAtMostOnePercent
+  // bounds (measured: 265 px within 4 px of the box, 557 beyond, 504 with
+  // no box: 0.59 % of the non-occluded pixels).
+  const cv::Rect band(box.x - 4, box.y - 4, box.width + 8, box.height + 8);
+  cv::Mat alone;
+  makeRobust().detect(p.right, p.left, alone);
+  std::printf("  within 4 px of the box %d, beyond %d, parallax alone %d\n", outside(mask, box) - outside(mask, band),
+              outside(mask, band), cv::countNonZero(alone));
+  EXPECT_LE(outside(mask, band), cv::countNonZero(alone) + box.area() / 20);
+  EXPECT_LE(outside(mask, box) - outside(mask, band), box.area() / 8);
 }
 
 }  // namespace

@@ -60,9 +60,18 @@ struct RobustAnomalyParams {
   // Colour change: L1 distance of the rg chromaticities (r = R / (R+G+B),
   // g = G / (R+G+B), in 0..2) at which the score reaches 1; 0 = no colour
   // term. Only pixels whose R+G+B is at least chroma_min_sum in both images
-  // count: chromaticity of dark pixels is noise.
+  // count: chromaticity of dark pixels is noise (60, was 150: the corridor's
+  // dark suitcase has R+G+B 110-150, and with chroma_neighbourhood the dark
+  // pixels' noise raised no false alarm images).
   double chroma_threshold = 0.16;
-  int chroma_min_sum = 150;
+  int chroma_min_sum = 60;
+  // Compare the live pixel's chromaticity with the nearest of its partner's
+  // and the reference pixels just above and below it, rather than the
+  // partner's alone: the DP aligns rows only, and a patterned floor near the
+  // robot also moves vertically when the robot is off the taught path
+  // (measured: with chroma_min_sum 60 the partner alone flagged the office
+  // carpet and Tsukuba's dark parallax regions).
+  bool chroma_neighbourhood = true;
   // Brightness change beyond the light (ours): per matched pair the log
   // ratio L = ln((grey_live + 8) / (grey_ref + 8)), minus the gain field G
   // that the lighting explains. G is the median of L per gain_cell x
@@ -84,7 +93,7 @@ struct RobustAnomalyParams {
   // Without hysteresis (seed_threshold 0) it replaces the score; with it,
   // a pixel whose colour score exceeds 1 is a candidate that a blob may grow
   // into, never a seed.
-  double colour_threshold = 0.0;
+  double colour_threshold = 60.0;
   // A blob is kept only if at least this fraction of its pixels changed in
   // structure or colour by themselves (without the brightness term): the
   // pool of a lamp switched off is a dark blob with the wall's texture and
@@ -98,25 +107,35 @@ struct RobustAnomalyParams {
   int score_window = 5;
   // Opening of the change mask (odd, 1 = none), then blobs (8-connected)
   // with fewer pixels than min_blob_area are dropped (0 = keep all).
-  int opening_size = 5;
-  int min_blob_area = 250;
+  int opening_size = 3;
+  int min_blob_area = 30;
   // Hysteresis (0 = off: the one threshold above, score > 1). With it on, a
   // pixel is a candidate where its score (with two references, the smaller
   // of the two) exceeds grow_threshold; after the opening, a candidate blob
   // is kept only if at least min_seed_pixels of its pixels score above
-  // seed_threshold (and it has min_blob_area pixels). Measured on the simulated exports: an
-  // object's outline or colour gives a few strong pixels while the rest of
-  // it scores well above the background but below 1, and anomaly-free
-  // frames, the dimmed and lamp-off ones included, rarely exceed 1.8
-  // anywhere; so a high seed level finds small objects that the 250 px
-  // blob filter dropped and the low growth level fills them.
-  double seed_threshold = 0.0;
-  double grow_threshold = 1.0;
-  int min_seed_pixels = 1;
+  // seed_threshold (and it has min_blob_area pixels). Measured on the
+  // simulated exports: an object's outline or colour gives a few strong
+  // pixels while the rest of it scores above the background but below 1,
+  // and anomaly-free frames rarely exceed 1.8 anywhere (the bracketed
+  // score's maximum: 1.45 in normal light, 1.78 / 1.92 in the worst lab /
+  // office lamp-off frame); so a high seed level finds small objects that
+  // the 250 px blob filter dropped and the growth fills them. Seeds at 1.6
+  // raised the office lamp-off false-alarm images to 4-6 %.
+  double seed_threshold = 1.8;
+  double grow_threshold = 0.85;
+  int min_seed_pixels = 3;
   // Rows at the bottom of the panorama left out (0 = none): the floor right
   // around the robot, where the parallax of a patterned floor exceeds any
   // disparity bound and nothing the robot must report is only there.
   int ignore_bottom_rows = 16;
+  // With hysteresis: the bottom rows may not seed a blob, but a blob seeded
+  // above may grow into them (an object standing on the floor near the
+  // robot reaches them; the floor's parallax alone seeds nothing).
+  bool grow_into_bottom_rows = true;
+  // With hysteresis and the colour test: a pixel whose colour score (the
+  // smaller of the two references') exceeds this also seeds; 0 = colour
+  // never seeds.
+  double colour_seed_threshold = 0.0;
 };
 
 class RobustStereoDetector final : public AnomalyDetector {
@@ -158,9 +177,12 @@ class RobustStereoDetector final : public AnomalyDetector {
   cv::Mat grey_ref_;
   cv::Mat log_ratio_;  // CV_32FC1, live coordinates; NaN where unmatched
   cv::Mat gain_;       // CV_32FC1, the lighting's share of log_ratio_
+  bool reuse_gain_ = false;  // detectBracketed's second reference: gain_ and gain_k_ as they are
+  cv::Mat gain_k_;     // CV_32FC1, e^-G (bilinear between the cells' e^-G)
   std::vector<float> cell_values_;
   std::vector<float> cell_median_;
   std::vector<float> cell_gain_;
+  std::vector<float> cell_gain_k_;
   std::vector<float> neighbourhood_;
   cv::Mat disparity_;
   cv::Mat occluded_;
@@ -168,7 +190,10 @@ class RobustStereoDetector final : public AnomalyDetector {
   cv::Mat pair_colour_;   // the colour test's score per pair (hysteresis only)
   cv::Mat colour_score_;  // its window mean
   cv::Mat score_;
-  cv::Mat combined_;  // CV_32FC1: the score the masks threshold (bracketed: min of both)
+  cv::Mat chroma_live_;  // CV_32FC3 chromaticities (chroma_neighbourhood only)
+  cv::Mat chroma_ref_;
+  cv::Mat combined_;
+  cv::Mat combined_colour_;  // the same for the colour score  // CV_32FC1: the score the masks threshold (bracketed: min of both)
   cv::Mat change_;
   cv::Mat change_other_;
   cv::Mat opened_;
@@ -185,6 +210,9 @@ class RobustStereoDetector final : public AnomalyDetector {
   // The change mask of live against one reference (before cleaning).
   void changeAgainst(const cv::Mat& live, const cv::Mat& reference, cv::Mat& change);
   bool hysteresis() const { return params_.seed_threshold > 0.0; }
+  bool colourSeeds() const {
+    return hysteresis() && params_.colour_threshold > 0.0 && params_.colour_seed_threshold > 0.0;
+  }
   // Opening, bottom rows, blob filter; `combined` is the score the seeds
   // are taken from (hysteresis only).
   void clean(const cv::Mat& combined, cv::Mat& mask);
