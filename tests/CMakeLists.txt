@@ -15,15 +15,41 @@ target_compile_definitions(vigil_test_support INTERFACE
 
 # One executable per area: tests/unit/test_<area>.cpp.
 file(GLOB VIGIL_UNIT_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/unit/test_*.cpp)
+# The tests the ThreadSanitizer build runs (labels rtos and threads): one
+# target to build them all, `cmake --build --preset tsan --target vigil_thread_tests`.
+add_custom_target(vigil_thread_tests)
 foreach(test_source IN LISTS VIGIL_UNIT_TESTS)
   get_filename_component(test_name ${test_source} NAME_WE)
+  if(test_name MATCHES "^test_(rtos|threaded)_")
+    add_dependencies(vigil_thread_tests ${test_name})
+  endif()
   add_executable(${test_name} ${test_source})
-  target_link_libraries(${test_name} PRIVATE vigil_app vigil_test_support GTest::gtest GTest::gtest_main)
+  set(test_label unit)
+  if(test_name MATCHES "^test_rtos_")
+    # The real-time primitives know nothing of the robot: their tests link
+    # rtos_shim alone, so the ThreadSanitizer build (preset tsan) need not
+    # build OpenCV-linked code or the vigil binary to run them.
+    target_link_libraries(${test_name} PRIVATE vigil_rtos_shim vigil_test_support GTest::gtest GTest::gtest_main)
+    set(test_label rtos)  # one label: gtest_discover_tests flattens a list of them
+  else()
+    target_link_libraries(${test_name} PRIVATE vigil_app vigil_test_support GTest::gtest GTest::gtest_main)
+    add_dependencies(${test_name} vigil)
+    # The firmware's tasks on threads: also run under ThreadSanitizer.
+    if(test_name MATCHES "^test_threaded_")
+      set(test_label threads)
+    endif()
+  endif()
   vigil_target_warnings(${test_name})
-  add_dependencies(${test_name} vigil)
   gtest_discover_tests(${test_name} DISCOVERY_MODE PRE_TEST
-                       PROPERTIES LABELS unit ENVIRONMENT "VIGIL_TEST_TMP=${CMAKE_CURRENT_BINARY_DIR}/tmp")
+                       PROPERTIES LABELS ${test_label} ENVIRONMENT "VIGIL_TEST_TMP=${CMAKE_CURRENT_BINARY_DIR}/tmp")
 endforeach()
+
+add_subdirectory(kernel)
+# The fuzzers need clang's libFuzzer: only in a clang build that asks for them.
+option(VIGIL_BUILD_FUZZERS "Build the libFuzzer targets in tests/fuzz (clang)" OFF)
+if(VIGIL_BUILD_FUZZERS)
+  add_subdirectory(fuzz)
+endif()
 
 if(VIGIL_BUILD_BENCH)
   add_subdirectory(bench)

@@ -6,19 +6,25 @@
 //
 //   control  camera rate  TEACH: joystick -> base, reference selection
 //                         PATROL: navigation step -> base
-//   safety   50 Hz        camera / base-link silence -> SAFE_STOP (zero velocity at once)
+//   safety   50 Hz        camera / base-link silence, e-stop, released deadman,
+//                         control deadline misses, lost localisation
+//                         -> SAFE_STOP (zero velocity at once)
 //   anomaly  latest frame  PATROL / ALARM: colour unwarp, detector against the
 //                         bracketing references, particle filter, track gate,
 //                         alarm logic -> ALARM; drops frames rather than queueing
-//   io       event rate   buttons, lamps and siren, route writing, route
+//   io       20 Hz        buttons, lamps and siren, route writing, route
 //                         loading, alarm snapshots and the event log
+//
+// The table itself (priorities, rates, budgets) is app/task_table.hpp.
 //
 // Inter-task data are plain fixed-size structs. The control body allocates
 // nothing: frames, panoramas and the teach hand-over slots are allocated
 // when the firmware is created or when a mission starts.
 #include <array>
+#include <atomic>
 #include <cstdint>
 #include <filesystem>
+#include <functional>
 #include <memory>
 #include <optional>
 #include <string>
@@ -28,8 +34,10 @@
 
 #include "vigil/app/alarm.hpp"
 #include "vigil/app/camera_config.hpp"
+#include "vigil/app/event_log.hpp"
 #include "vigil/app/mission.hpp"
 #include "vigil/app/route_store.hpp"
+#include "vigil/app/task_table.hpp"
 #include "vigil/drivers/base.hpp"
 #include "vigil/drivers/camera.hpp"
 #include "vigil/drivers/gpio.hpp"
@@ -41,12 +49,29 @@
 #include "vigil/dsp/remap.hpp"
 #include "vigil/dsp/route_model.hpp"
 #include "vigil/dsp/unwarp.hpp"
+#include "vigil/rtos/pi_mutex.hpp"
 
 namespace vigil::app {
 
 struct SafetyParams {
   std::int64_t camera_timeout_ns = 200'000'000;  // no frame for 200 ms -> safe stop
   std::int64_t base_timeout_ns = 300'000'000;    // no odometry for 300 ms -> safe stop
+  // The control task ending after its next release this many times in a
+  // row -> safe stop (commands are then older than the loop assumes).
+  int control_miss_limit = 3;
+  // Lost localisation (paper §3.4's posterior mass near its peak,
+  // NavigationState::confidence_mass): below the floor the robot slows to
+  // slow_factor of its speed; below it for confidence_timeout_ns -> safe
+  // stop. The patrol resumes only once the mass is back above the floor
+  // and the patrol button is pressed. In the simulated patrols the mass
+  // stays within 0.83-0.98 (seed 3, all three worlds); with the lens covered
+  // it falls below 0.5 about 4.5 s later (test_firmware_safety).
+  double confidence_floor = 0.5;
+  double confidence_slow_factor = 0.5;
+  std::int64_t confidence_timeout_ns = 1'000'000'000;
+  // TEACH: the deadman let go (or the pad lost) while the operator was
+  // driving -> safe stop. Letting go with the stick centred is a pause.
+  bool deadman_fault = true;
 };
 
 // The anomaly task (paper §4-5; docs/algorithms.md §6-7).
@@ -62,11 +87,10 @@ struct AnomalyTaskParams {
   dsp::ParticleTrackerParams tracker;
   dsp::TrackGateParams gate;
   AlarmParams alarm;
-  // events.jsonl and the alarm snapshots go here; empty = none written.
-  std::filesystem::path events_dir;
 };
 
 struct FirmwareParams {
+  TaskRates tasks;
   CameraConfig camera;
   dsp::NavigatorParams navigator;
   dsp::ReferenceSelectorParams selector;
@@ -75,6 +99,9 @@ struct FirmwareParams {
   MissionOptions mission;
   SafetyParams safety;
   AnomalyTaskParams anomaly;
+  // The event log (events.jsonl) and the alarm snapshots go here; empty =
+  // none written.
+  std::filesystem::path events_dir;
 };
 
 struct FirmwareDevices {
@@ -82,6 +109,7 @@ struct FirmwareDevices {
   drivers::BaseDriver* base = nullptr;      // required
   drivers::Joystick* joystick = nullptr;    // required for teaching
   drivers::GpioOutputs* outputs = nullptr;  // lamps and siren; optional
+  drivers::GpioButtons* buttons = nullptr;  // teach / patrol / reset; optional (press() also works)
 };
 
 // What the control task published last (latest value, for telemetry).
@@ -122,13 +150,34 @@ class Firmware {
   void io(std::int64_t now_ns);
   void anomaly(std::int64_t now_ns);
 
-  // A button press (teach / patrol / reset), as the io task receives it.
+  // A button press (teach / patrol / reset), as the io task receives it
+  // (the io task's thread: it loads routes and opens files).
   void press(MissionInput button, std::int64_t now_ns);
 
-  MissionState state() const { return mission_.state(); }
+  // On the robot the anomaly task sleeps until the control task hands it a
+  // frame: this is called (from the control task) after each hand-over.
+  // Set before the tasks start; must not block.
+  void setAnomalyTrigger(std::function<void()> trigger) { anomaly_trigger_ = std::move(trigger); }
+
+  // The runtime reports when each control body ended (the real-time task's
+  // clock, or the lockstep clock a slow body pushed on). A body that ends
+  // after its next release is a deadline miss; the safety task stops the
+  // robot after SafetyParams::control_miss_limit in a row.
+  void controlFinished(std::int64_t release_ns, std::int64_t finished_ns);
+  int controlMissesInRow() const { return control_misses_in_row_.load(std::memory_order_relaxed); }
+
+  // Safe to read from any thread (a copy the transitions keep up to date).
+  MissionState state() const { return state_.load(std::memory_order_acquire); }
   const ControlStatus& status() const { return status_; }
-  // Every transition so far, oldest first (the event log drains it).
+  // Every transition so far, oldest first (the event log drains it; the
+  // first kTransitionHistory are kept).
   const std::vector<MissionTransition>& transitions() const { return transitions_; }
+  const std::filesystem::path& eventLogPath() const { return event_log_.path(); }
+  // A line in the event log ("shutdown", ...): the io task's thread, or any
+  // thread once the tasks have stopped.
+  void logNote(std::int64_t now_ns, std::string_view kind, std::string_view detail) {
+    event_log_.note(now_ns, kind, detail);
+  }
   std::string_view patrolRefusal() const { return mission_.refused(); }
   // The frame the control task used last (raw camera image), for recording.
   const cv::Mat& lastFrame() const { return frame_.image; }
@@ -163,11 +212,26 @@ class Firmware {
   };
   static constexpr std::size_t kTeachSlots = 16;
 
-  void apply(const std::optional<MissionTransition>& t);
-  void stopBase(std::int64_t now_ns);
+  enum class Fault : std::uint8_t { kNone, kCamera, kBase, kEstop, kDeadline, kDeadman, kLocalisation };
+  static constexpr std::size_t kTransitionHistory = 1024;
+
+  // Takes the input to the state machine under mission_mutex_ (any task).
+  std::optional<MissionTransition> transition(MissionInput input, std::int64_t now_ns,
+                                              const MissionDetail& detail = {});
+  void apply(const std::optional<MissionTransition>& t);  // mission_mutex_ held
+  bool faultActive() const;
+  void raiseFault(Fault fault, const MissionDetail& why, std::int64_t now_ns);
+  void trackConfidence(const dsp::NavigationState& nav, std::int64_t now_ns);
+  // Odometry since the last frame -> navigation step -> status, confidence.
+  const dsp::NavigationState& stepNavigator(std::int64_t now_ns, const drivers::BaseOdometry& odometry,
+                                            bool have_odometry);
+  void writeTransitions();
+  void logLoopCounters(std::int64_t now_ns);
+  // from_control: also record the zero command in the control status.
+  void stopBase(std::int64_t now_ns, bool from_control = true);
   void controlTeach(std::int64_t now_ns, const drivers::BaseOdometry& odometry, bool have_odometry);
   void controlPatrol(std::int64_t now_ns, const drivers::BaseOdometry& odometry, bool have_odometry);
-  void startTeach(std::int64_t now_ns);
+  Expected<void> startTeach();
   void finishTeach(std::int64_t now_ns);
   Expected<void> loadRoute();
   void drainTeachSlots(std::int64_t now_ns);
@@ -179,13 +243,36 @@ class Firmware {
   FirmwareParams params_;
   FirmwareDevices devices_;
   dsp::Unwarper unwarper_;
+  mutable rtos::PiMutex mission_mutex_;  // guards mission_, transitions_ and their counters
   MissionStateMachine mission_;
-  std::vector<MissionTransition> transitions_;
+  std::atomic<MissionState> state_{MissionState::kIdle};
+  std::atomic<MissionState> interrupted_{MissionState::kIdle};  // what the last fault interrupted
+  std::vector<MissionTransition> transitions_;                  // capacity kTransitionHistory, never grown
+  std::size_t transitions_logged_ = 0;
+  std::size_t transitions_dropped_ = 0;
+  EventLog event_log_;
+  bool refusal_pending_ = false;  // the io task logs a refused button and blinks the lamp
+  MissionDetail refusal_;
+  std::int64_t refusal_blink_until_ns_ = 0;
+  Fault fault_ = Fault::kNone;
+
+  // Read by the safety task, written by control (atomics: on the robot they
+  // are different threads).
+  std::atomic<std::int64_t> last_frame_atomic_ns_{-1};  // capture time of the last frame, -1 none
+  std::atomic<int> control_misses_in_row_{0};
+  std::atomic<std::uint64_t> control_misses_total_{0};
+  static constexpr std::int64_t kCounterLogPeriodNs = 5'000'000'000;
+  std::int64_t next_counter_log_ns_ = 0;  // io task
+  std::uint64_t logged_frames_dropped_ = 0;
+  std::uint64_t logged_control_misses_ = 0;
+  std::atomic<std::int64_t> deadman_dropped_ns_{-1};  // when the operator let go mid-drive
+  std::atomic<std::int64_t> low_confidence_since_ns_{-1};
+  std::atomic<bool> localised_{true};  // confidence above the floor at the last step
+  bool teach_driving_ = false;         // the last TEACH command moved the robot
+  bool teach_pad_seen_ = false;
 
   // Control task state.
   drivers::CameraFrame frame_;
-  std::int64_t last_frame_ns_ = 0;
-  bool have_frame_ = false;
   ControlStatus status_{};
   drivers::BaseOdometry last_odometry_{};
   bool have_last_odometry_ = false;
@@ -194,19 +281,19 @@ class Firmware {
   std::optional<dsp::BilinearRemap> teach_frontend_;  // the same unwarp + luma as patrol
   dsp::ReferenceSelector selector_;
   std::array<TeachSlot, kTeachSlots> teach_slots_{};
-  std::size_t teach_head_ = 0;   // next slot the io task writes
-  std::size_t teach_count_ = 0;  // filled, not yet written
+  std::atomic<std::size_t> teach_filled_{0};   // slots control filled (a running count)
+  std::atomic<std::size_t> teach_written_{0};  // slots io wrote
   std::uint32_t teach_index_ = 0;
-  std::size_t teach_dropped_ = 0;
+  std::atomic<std::size_t> teach_dropped_{0};
   std::optional<RouteWriter> writer_;
   bool finish_teach_requested_ = false;
-  bool abandon_teach_ = false;  // set by the safety task, acted on by io (file work)
+  std::atomic<bool> abandon_teach_{false};  // set by the safety task, acted on by io (file work)
 
   // Patrol: the route and its reference spectra (loaded at PATROL entry).
   std::optional<dsp::RouteGeometry> route_;
   dsp::InMemoryReferenceSpectra spectra_;
   std::unique_ptr<dsp::Navigator> navigator_;
-  bool route_valid_ = false;
+  std::atomic<bool> route_valid_{false};
   MissionDetail route_problem_;
 
   // Anomaly task. Control hands over the raw frame and the navigation state
@@ -216,7 +303,7 @@ class Firmware {
     dsp::NavigationState nav{};
     std::int64_t stamp_ns = 0;
     std::uint64_t sequence = 0;
-    bool full = false;
+    std::atomic<bool> full{false};  // control sets it, the anomaly task clears it
   };
   // An alarm waiting for the io task: the event and its snapshot images.
   struct AlarmSlot {
@@ -237,11 +324,13 @@ class Firmware {
   AnomalyStatus anomaly_status_{};
   cv::Mat anomaly_live_, anomaly_ref_, anomaly_ref_other_, anomaly_mask_;
   std::array<AlarmSlot, kAlarmSlots> alarm_slots_{};
-  std::size_t alarm_head_ = 0;
-  std::size_t alarm_count_ = 0;
+  std::atomic<std::size_t> alarm_filled_{0};  // a running count: anomaly fills, io writes
+  std::atomic<std::size_t> alarm_written_{0};
+  std::atomic<bool> new_pass_{false};  // set by whoever starts a pass, acted on by the anomaly task
+  std::atomic<std::uint64_t> anomaly_frames_dropped_{0};
+  std::function<void()> anomaly_trigger_;
   std::size_t alarms_dropped_ = 0;
   std::vector<AlarmEvent> alarms_;
-  bool events_file_ok_ = true;
   bool other_is_matched_ = true;
 };
 
