@@ -54,15 +54,20 @@ void readDense(Reader& rd, const toml::table& t, dsp::DenseAnomalyParams& p) {
 }
 
 void readRobust(Reader& rd, const toml::table& t, dsp::RobustAnomalyParams& p) {
-  rd.checkKeys(t, "robust",
-               {"max_disparity",         "normalise_window", "normalise_sigma_floor", "z_scale",
-                "occlusion_cost",        "truncation",       "presmooth_sigma",       "structure_threshold",
-                "chroma_threshold",      "chroma_min_sum",   "brightness_threshold",  "colour_threshold",
-                "min_evidence_fraction", "gain_cell",        "gain_median_cells",     "gain_support_cells",
-                "gain_support_log",      "score_window",     "opening_size",          "min_blob_area",
-                "ignore_bottom_rows",    "seed_threshold",   "grow_threshold",        "min_seed_pixels",
-                "grow_into_bottom_rows", "colour_seed_threshold",
-                "chroma_neighbourhood"});
+  rd.checkKeys(t, "robust", {"max_disparity",         "normalise_window",
+                             "normalise_sigma_floor", "z_scale",
+                             "occlusion_cost",        "truncation",
+                             "presmooth_sigma",       "structure_threshold",
+                             "chroma_threshold",      "chroma_min_sum",
+                             "brightness_threshold",  "colour_threshold",
+                             "min_evidence_fraction", "gain_cell",
+                             "gain_median_cells",     "gain_support_cells",
+                             "gain_support_log",      "score_window",
+                             "opening_size",          "min_blob_area",
+                             "ignore_bottom_rows",    "seed_threshold",
+                             "grow_threshold",        "min_seed_pixels",
+                             "grow_into_bottom_rows", "colour_seed_threshold",
+                             "chroma_neighbourhood"});
   p.max_disparity = rd.integer(t, "robust", "max_disparity", 0, p.max_disparity);
   p.normalise.window = rd.integer(t, "robust", "normalise_window", 1, p.normalise.window);
   p.normalise.sigma_floor = toFloat(rd.number(t, "robust", "normalise_sigma_floor", p.normalise.sigma_floor));
@@ -121,11 +126,26 @@ void readGate(Reader& rd, const toml::table& t, dsp::TrackGateParams& p) {
 
 void readAlarm(Reader& rd, const toml::table& t, AlarmParams& p) {
   rd.checkKeys(t, "alarm",
-               {"same_object_azimuth_deg", "same_object_route_m", "same_object_gap_s", "max_step_deg"});
+               {"same_object_azimuth_deg", "same_object_route_m", "same_object_gap_s", "max_step_deg",
+                "camera_height_m", "max_range_m", "same_place_m", "range_error_fraction", "walking_speed_mps",
+                "moving_speed_mps", "implausible_speed_mps", "alarm_after_s", "settle_m"});
   p.same_object_azimuth_deg = rd.number(t, "alarm", "same_object_azimuth_deg", p.same_object_azimuth_deg);
   p.same_object_route_m = rd.number(t, "alarm", "same_object_route_m", p.same_object_route_m);
   p.same_object_gap_s = rd.number(t, "alarm", "same_object_gap_s", p.same_object_gap_s);
   p.max_step_deg = rd.number(t, "alarm", "max_step_deg", p.max_step_deg);
+  p.camera_height_m = rd.numberIn(t, "alarm", "camera_height_m", p.camera_height_m, 0.05, 5.0);
+  p.max_range_m = rd.numberIn(t, "alarm", "max_range_m", p.max_range_m, 0.5, 100.0);
+  p.same_place_m = rd.numberIn(t, "alarm", "same_place_m", p.same_place_m, 0.0, 10.0);
+  p.range_error_fraction = rd.numberIn(t, "alarm", "range_error_fraction", p.range_error_fraction, 0.0, 1.0);
+  p.walking_speed_mps = rd.numberIn(t, "alarm", "walking_speed_mps", p.walking_speed_mps, 0.0, 10.0);
+  p.moving_speed_mps = rd.numberIn(t, "alarm", "moving_speed_mps", p.moving_speed_mps, 0.0, 10.0);
+  p.implausible_speed_mps =
+      rd.numberIn(t, "alarm", "implausible_speed_mps", p.implausible_speed_mps, 0.0, 100.0);
+  if (!(p.implausible_speed_mps > p.moving_speed_mps))
+    rd.fail(rd.regionOf(t, "implausible_speed_mps"),
+            "'alarm.implausible_speed_mps' must be above 'alarm.moving_speed_mps'");
+  p.alarm_after_s = rd.numberIn(t, "alarm", "alarm_after_s", p.alarm_after_s, 0.0, 10.0);
+  p.settle_m = rd.numberIn(t, "alarm", "settle_m", p.settle_m, 0.0, 100.0);
 }
 
 }  // namespace

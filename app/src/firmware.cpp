@@ -2,6 +2,7 @@
 
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <string>
 #include <utility>
 
@@ -292,7 +293,7 @@ void Firmware::controlPatrol(std::int64_t now_ns, const drivers::BaseOdometry& o
     }
     return;
   }
-  offerAnomalyFrame(nav);
+  offerAnomalyFrame(nav, odometry, have_odometry);
   if (state() == MissionState::kAlarm && params_.mission.hold_in_alarm) {
     stopBase(now_ns);
     return;
@@ -596,7 +597,8 @@ void Firmware::startPass() {
   new_pass_.store(true, std::memory_order_release);  // the anomaly task resets its own state
 }
 
-void Firmware::offerAnomalyFrame(const dsp::NavigationState& nav) {
+void Firmware::offerAnomalyFrame(const dsp::NavigationState& nav, const drivers::BaseOdometry& odometry,
+                                 bool have_odometry) {
   if (!detector_ || colour_refs_.empty()) return;
   if (anomaly_input_.full.load(std::memory_order_acquire)) {
     anomaly_frames_dropped_.fetch_add(1, std::memory_order_relaxed);  // the task is busy: drop, never queue
@@ -606,6 +608,10 @@ void Firmware::offerAnomalyFrame(const dsp::NavigationState& nav) {
   anomaly_input_.nav = nav;
   anomaly_input_.stamp_ns = frame_.capture_time_ns;
   anomaly_input_.sequence = frame_.sequence;
+  anomaly_input_.has_pose = have_odometry;
+  anomaly_input_.x_m = odometry.x_m;
+  anomaly_input_.y_m = odometry.y_m;
+  anomaly_input_.heading_rad = odometry.heading_rad;
   anomaly_input_.full.store(true, std::memory_order_release);
   if (anomaly_trigger_) anomaly_trigger_();
 }
@@ -673,8 +679,23 @@ void Firmware::anomaly(std::int64_t now_ns) {
   st.anomaly_pixels = cv::countNonZero(anomaly_mask_);
   st.estimate = estimate;
   st.track_confirmed = gate_.present();
-  const auto alarm = alarm_logic_->update(
-      {in.stamp_ns, in.sequence, nav.distance_m, estimate, gate_.present(), gate_.passes(estimate)});
+  TrackObservation observation{in.stamp_ns, in.sequence,     nav.distance_m,
+                               estimate,    gate_.present(), gate_.passes(estimate)};
+  if (in.has_pose && observation.passing) {
+    // The blob's foot on the floor, seen from the camera's height, in the
+    // direction of the estimate's azimuth (to the left of the robot's heading).
+    const AlarmParams& ap = params_.anomaly.alarm;
+    const double foot_elevation =
+        anomaly_spec_.elevationDeg(footRow(anomaly_mask_, estimate, params_.anomaly.tracker.window));
+    const double range = footRange(foot_elevation, ap);
+    const double bearing =
+        in.heading_rad + anomaly_spec_.azimuthDeg(estimate.x_px) * (3.14159265358979323846 / 180.0);
+    observation.has_position = true;
+    observation.range_m = range;
+    observation.x_m = in.x_m + range * std::cos(bearing);
+    observation.y_m = in.y_m + range * std::sin(bearing);
+  }
+  const auto alarm = alarm_logic_->update(observation);
   in.full.store(false, std::memory_order_release);
   if (!alarm) return;
   st.alarms = alarm_logic_->alarmsRaised();

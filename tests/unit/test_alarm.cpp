@@ -2,6 +2,8 @@
 // alignment helpers the anomaly task uses (dsp/anomaly_detector.hpp).
 #include <gtest/gtest.h>
 
+#include <cmath>
+
 #include <opencv2/core.hpp>
 
 #include "vigil/app/alarm.hpp"
@@ -12,6 +14,15 @@ namespace vigil::app {
 namespace {
 
 const dsp::PanoramaSpec kSpec{720, 128, 25.0, -45.0};
+
+// The bearing rule alone (no pose, no candidate time, no settling): what the
+// firmware falls back to without odometry.
+AlarmParams bearingOnly() {
+  AlarmParams p;
+  p.alarm_after_s = 0.0;
+  p.settle_m = 0.0;
+  return p;
+}
 
 TrackObservation seen(double t_s, double route_m, float x_px, bool confirmed = true) {
   TrackObservation o;
@@ -27,7 +38,7 @@ TrackObservation seen(double t_s, double route_m, float x_px, bool confirmed = t
 }
 
 TEST(AlarmLogic, OneAlarmPerFollowedObject) {
-  AlarmLogic logic({}, kSpec, "dense");
+  AlarmLogic logic(bearingOnly(), kSpec, "dense");
   EXPECT_FALSE(logic.update(seen(0.0, 1.0, 100.0f, false)));
   auto first = logic.update(seen(0.1, 1.0, 100.0f));
   ASSERT_TRUE(first);
@@ -42,7 +53,7 @@ TEST(AlarmLogic, OneAlarmPerFollowedObject) {
 }
 
 TEST(AlarmLogic, ReacquiredNearWhereItWasLostIsTheSameObject) {
-  AlarmLogic logic({}, kSpec, "robust");
+  AlarmLogic logic(bearingOnly(), kSpec, "robust");
   ASSERT_TRUE(logic.update(seen(0.0, 2.0, 300.0f)));
   EXPECT_FALSE(logic.update(seen(0.5, 2.2, 310.0f, false)));  // lost
   EXPECT_FALSE(logic.update(seen(1.5, 2.8, 330.0f)));         // back, 15 deg on, 0.6 m on
@@ -50,7 +61,7 @@ TEST(AlarmLogic, ReacquiredNearWhereItWasLostIsTheSameObject) {
 }
 
 TEST(AlarmLogic, ADifferentBearingOrPlaceIsANewObject) {
-  AlarmLogic logic({}, kSpec, "dense");
+  AlarmLogic logic(bearingOnly(), kSpec, "dense");
   ASSERT_TRUE(logic.update(seen(0.0, 2.0, 100.0f)));
   EXPECT_FALSE(logic.update(seen(0.2, 2.0, 100.0f, false)));
   // Same place on the route, opposite side of the robot.
@@ -64,7 +75,7 @@ TEST(AlarmLogic, ADifferentBearingOrPlaceIsANewObject) {
 }
 
 TEST(AlarmLogic, AWalkerFoundAgainSoonAfterIsTheSameObject) {
-  AlarmLogic logic({}, kSpec, "dense");
+  AlarmLogic logic(bearingOnly(), kSpec, "dense");
   ASSERT_TRUE(logic.update(seen(217.8, 20.2, 44.0f)));
   EXPECT_FALSE(logic.update(seen(218.5, 20.5, 60.0f, false)));
   // 26 s and 6 m later, 30 deg on from where it was last seen.
@@ -73,7 +84,7 @@ TEST(AlarmLogic, AWalkerFoundAgainSoonAfterIsTheSameObject) {
 }
 
 TEST(AlarmLogic, AJumpWhileConfirmedIsJudgedAfresh) {
-  AlarmLogic logic({}, kSpec, "dense");
+  AlarmLogic logic(bearingOnly(), kSpec, "dense");
   ASSERT_TRUE(logic.update(seen(0.0, 2.0, 100.0f)));
   // The filter moves to another blob 90 deg away without losing the track.
   EXPECT_TRUE(logic.update(seen(0.07, 2.0, 280.0f)));
@@ -83,7 +94,7 @@ TEST(AlarmLogic, AJumpWhileConfirmedIsJudgedAfresh) {
 }
 
 TEST(AlarmLogic, FailingFramesOfAConfirmedTrackAreIgnored) {
-  AlarmLogic logic({}, kSpec, "dense");
+  AlarmLogic logic(bearingOnly(), kSpec, "dense");
   ASSERT_TRUE(logic.update(seen(0.0, 2.0, 100.0f)));
   TrackObservation noise = seen(0.07, 2.0, 500.0f);
   noise.passing = false;  // still confirmed (hysteresis), estimate elsewhere
@@ -93,7 +104,7 @@ TEST(AlarmLogic, FailingFramesOfAConfirmedTrackAreIgnored) {
 }
 
 TEST(AlarmLogic, AzimuthWrapsAtStraightAhead) {
-  AlarmLogic logic({}, kSpec, "dense");
+  AlarmLogic logic(bearingOnly(), kSpec, "dense");
   ASSERT_TRUE(logic.update(seen(0.0, 2.0, 715.0f)));  // 357.5 deg
   EXPECT_FALSE(logic.update(seen(0.2, 2.0, 5.0f, false)));
   EXPECT_FALSE(logic.update(seen(0.4, 2.0, 5.0f)));  // 2.5 deg: 5 deg away across the seam
@@ -103,7 +114,7 @@ TEST(AlarmLogic, AzimuthWrapsAtStraightAhead) {
 }
 
 TEST(AlarmLogic, ANewPassAlarmsAgain) {
-  AlarmLogic logic({}, kSpec, "dense");
+  AlarmLogic logic(bearingOnly(), kSpec, "dense");
   ASSERT_TRUE(logic.update(seen(0.0, 2.0, 100.0f)));
   logic.newPass();
   EXPECT_EQ(logic.objectsRemembered(), 0);
@@ -111,13 +122,120 @@ TEST(AlarmLogic, ANewPassAlarmsAgain) {
 }
 
 TEST(AlarmLogic, MemoryFullForgetsTheOldest) {
-  AlarmLogic logic({}, kSpec, "dense");
+  AlarmLogic logic(bearingOnly(), kSpec, "dense");
   for (int i = 0; i < 70; ++i) {
     ASSERT_TRUE(logic.update(seen(60.0 * i, 10.0 * i, 100.0f))) << i;
     logic.update(seen(60.0 * i + 0.5, 10.0 * i, 100.0f, false));
   }
   EXPECT_EQ(logic.objectsRemembered(), 64);
   EXPECT_EQ(logic.alarmsRaised(), 70u);
+}
+
+// A sighting placed in the world (what the firmware adds from odometry).
+TrackObservation placed(double t_s, double route_m, float x_px, double x_m, double y_m,
+                        double range_m = 4.0) {
+  TrackObservation o = seen(t_s, route_m, x_px);
+  o.has_position = true;
+  o.x_m = x_m;
+  o.y_m = y_m;
+  o.range_m = range_m;
+  return o;
+}
+
+TEST(AlarmLogic, ACandidateAlarmsOnlyAfterBeingFollowedLongEnough) {
+  AlarmLogic logic({}, kSpec, "robust");      // alarm_after_s 0.5, settle_m 1
+  logic.update(seen(0.0, 0.0, 0.0f, false));  // the pass started at 0 m
+  EXPECT_FALSE(logic.update(placed(0.1, 2.0, 100.0f, 5.0, 3.0)));
+  EXPECT_FALSE(logic.update(placed(0.3, 2.1, 101.0f, 5.0, 3.0)));
+  EXPECT_FALSE(logic.update(seen(0.4, 2.1, 101.0f, false)));  // lost at 0.4 s: a flicker, no alarm
+  EXPECT_EQ(logic.alarmsRaised(), 0u);
+  EXPECT_FALSE(logic.update(placed(1.0, 2.3, 101.0f, 5.0, 3.0)));  // again, from the start
+  EXPECT_FALSE(logic.update(placed(1.4, 2.4, 102.0f, 5.02, 3.01)));
+  auto alarm = logic.update(placed(1.5, 2.5, 102.0f, 5.01, 2.99));
+  ASSERT_TRUE(alarm);
+  EXPECT_EQ(alarm->id, 1u);
+}
+
+TEST(AlarmLogic, NoAlarmBeforeTheRobotHasSettledOnTheRoute) {
+  AlarmLogic logic({}, kSpec, "robust");
+  for (int i = 0; i <= 20; ++i)  // 0.0 .. 0.95 m along the route in 2 s
+    EXPECT_FALSE(logic.update(placed(0.1 * i, 0.0475 * i, 100.0f, 2.0, 1.0)));
+  // Beyond settle_m the same blob becomes a candidate and alarms 0.5 s on.
+  bool alarmed = false;
+  for (int i = 0; i <= 10 && !alarmed; ++i)
+    alarmed = logic.update(placed(2.1 + 0.1 * i, 1.0 + 0.05 * i, 100.0f, 2.0, 1.0)).has_value();
+  EXPECT_TRUE(alarmed);
+}
+
+// Follows one object for `seconds` from t0, moving from (x0, y0) at (vx, vy).
+int follow(AlarmLogic& logic, double t0, double seconds, float x_px, double x0, double y0, double vx,
+           double vy, double route0 = 5.0) {
+  int alarms = 0;
+  for (double t = 0.0; t <= seconds + 1e-9; t += 1.0 / 15.0)
+    alarms +=
+        logic.update(placed(t0 + t, route0 + 0.25 * t, x_px, x0 + vx * t, y0 + vy * t)).has_value() ? 1 : 0;
+  logic.update(seen(t0 + seconds + 0.1, route0, x_px, false));
+  return alarms;
+}
+
+TEST(AlarmLogic, AWalkerFoundAgainFarAwayIsTheSameObject) {
+  AlarmLogic logic({}, kSpec, "robust");
+  logic.update(seen(0.0, 0.0, 0.0f, false));  // the pass started at 0 m
+  EXPECT_EQ(follow(logic, 0.0, 2.0, 100.0f, 0.0, 8.0, 1.1, 0.0), 1);
+  // 40 s later, 8 m away and at another bearing, still walking: the walker.
+  EXPECT_EQ(follow(logic, 42.0, 2.0, 500.0f, 10.0, 8.0, -1.1, 0.0, 15.0), 0);
+  // It turns (slow for a moment) soon after it was last seen: still it.
+  EXPECT_EQ(follow(logic, 44.5, 1.0, 505.0f, 7.6, 8.0, -0.1, 0.0, 15.0), 0);
+  EXPECT_EQ(logic.alarmsRaised(), 1u);
+}
+
+TEST(AlarmLogic, AStillObjectNearTheWalkersPathIsANewObject) {
+  AlarmLogic logic({}, kSpec, "robust");
+  logic.update(seen(0.0, 0.0, 0.0f, false));  // the pass started at 0 m
+  EXPECT_EQ(follow(logic, 0.0, 2.0, 100.0f, 0.0, 8.0, 1.1, 0.0), 1);
+  // A suitcase 10 s later, 1.5 m from where the walker was: still, so not the walker.
+  EXPECT_EQ(follow(logic, 12.0, 2.0, 300.0f, 2.0, 6.5, 0.0, 0.0), 1);
+  // Passed by the robot and seen again from the other side: the suitcase again.
+  EXPECT_EQ(follow(logic, 20.0, 2.0, 620.0f, 2.3, 6.4, 0.0, 0.0, 9.0), 0);
+  EXPECT_EQ(logic.alarmsRaised(), 2u);
+}
+
+TEST(AlarmLogic, AFootThatJumpsFasterThanAnyoneWalksDoesNotAlarm) {
+  AlarmLogic logic({}, kSpec, "robust");
+  logic.update(seen(0.0, 0.0, 0.0f, false));  // the pass started at 0 m
+  // 6 m/s: the foot row jumping between blobs, not one object.
+  EXPECT_EQ(follow(logic, 0.0, 1.5, 100.0f, 0.0, 8.0, 6.0, 0.0), 0);
+  EXPECT_EQ(logic.alarmsRaised(), 0u);
+}
+
+TEST(AlarmLogic, FootRangeFromTheCameraHeight) {
+  AlarmParams p;  // camera 1.30 m above the floor, range capped at 12 m
+  EXPECT_NEAR(footRange(-45.0, p), 1.30, 1e-12);
+  EXPECT_NEAR(footRange(-30.0, p), 1.30 / std::tan(30.0 * 3.14159265358979323846 / 180.0), 1e-12);
+  EXPECT_EQ(footRange(-1.0, p), 12.0);  // 74 m: capped
+  EXPECT_EQ(footRange(0.0, p), 12.0);
+  EXPECT_EQ(footRange(10.0, p), 12.0);
+}
+
+TEST(AlarmLogic, FootRowIsTheLowestRowOfTheBlobUnderTheEstimate) {
+  cv::Mat mask = cv::Mat::zeros(128, 720, CV_8UC1);
+  mask(cv::Rect(100, 40, 20, 50)).setTo(255);  // rows 40..89
+  mask(cv::Rect(100, 92, 20, 3)).setTo(255);   // a 2-row gap, then rows 92..94
+  mask(cv::Rect(100, 110, 20, 5)).setTo(255);  // another blob further down, beyond the gap
+  dsp::TrackEstimate e;
+  e.x_px = 110.0f;
+  e.y_px = 60.0f;
+  EXPECT_FLOAT_EQ(footRow(mask, e, 25), 94.5f);
+  // Across the seam: a blob at columns 710..719 and 0..9, the estimate at column 2.
+  mask.setTo(0);
+  mask(cv::Rect(710, 30, 10, 20)).setTo(255);
+  mask(cv::Rect(0, 30, 10, 30)).setTo(255);
+  e.x_px = 2.0f;
+  e.y_px = 35.0f;
+  EXPECT_FLOAT_EQ(footRow(mask, e, 25), 59.5f);
+  // Nothing at or below the estimate: its own row.
+  e.y_px = 100.0f;
+  EXPECT_FLOAT_EQ(footRow(mask, e, 25), 100.0f);
 }
 
 TEST(AlarmSnapshot, LiveWithMaskBesideTheReference) {

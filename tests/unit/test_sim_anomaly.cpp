@@ -66,12 +66,13 @@ class SimAnomaly : public ::testing::Test {
 // What the closed loop shows today (docs/anomaly.md "In the closed loop"):
 // alarms only on the scenario's objects, each with its event line and
 // snapshot, the siren and the ALARM state for each, the track on the object
-// while confirmed. Not yet: the suitcase is too small for the
-// robust method's blob filter in these worlds, and the walker can be
-// alarmed twice (issue 4's "exactly one alarm per object" is open).
+// while confirmed, the walker alarmed exactly once. Not yet: the office's
+// suitcase (dark on the dark carpet) is confirmed for a single frame only, too
+// short for alarm_after_s, so only the corridor asserts its alarm.
 void expectAlarmsOnlyOnObjects(const SimSummary& s, const std::filesystem::path& out) {
   EXPECT_TRUE(s.completed);
-  EXPECT_GE(s.person_alarms, 1);
+  // The walker is one object however often the filter loses and re-finds it.
+  EXPECT_EQ(s.person_alarms, 1);
   EXPECT_EQ(s.false_alarms, 0);
   ASSERT_TRUE(s.tracking_error_px.has_value());
   // A guard, not the issue's 10 px (not met: 11.1 px in the office, 15.6 px
@@ -108,6 +109,7 @@ TEST_F(SimAnomaly, CorridorAlarmsOnlyOnTheScenarioObjects) {
   opt.out_dir = vigil::test::scratchDir("sim_anomaly_corridor");
   const SimSummary s = run(opt, "corridor");
   expectAlarmsOnlyOnObjects(s, opt.out_dir);
+  EXPECT_EQ(s.suitcase_alarms, 1);
 }
 
 void expectNoAlarms(const char* name, std::uint64_t seed) {
@@ -118,18 +120,15 @@ void expectNoAlarms(const char* name, std::uint64_t seed) {
   EXPECT_EQ(s.alarms, 0) << name << " seed " << seed;
 }
 
-// Seeds 1-10 without anomalies, the worlds in turn: no alarm at all. The
-// lab's seeds (3, 6, 9) are in their own test below.
+// Seeds 1-10 without anomalies, the worlds in turn: no alarm at all. Before
+// the world placement and the candidate time (app/alarm.hpp) the lab's
+// seeds 6 and 9 and the office's 2 and 5 each raised one or two, on the
+// floor near the robot at the patrol's start or on parallax of the carpet.
 TEST_F(SimAnomaly, NoAlarmsWithoutAnomalies) {
-  for (const std::uint64_t seed : {1ULL, 2ULL, 4ULL, 5ULL, 7ULL, 8ULL, 10ULL})
-    expectNoAlarms(seed % 3 == 1 ? "corridor" : "office", seed);
-}
-
-// Known failure, kept visible (issue 4 open): in the lab, seeds 6 and 9
-// raise one false alarm each on the striped floor 25 deg below the horizon
-// (seed 6 at the patrol's start, 0.3 m off the route; seed 9 at 10.9 m).
-TEST_F(SimAnomaly, DISABLED_LabNoAlarmsWithoutAnomalies) {
-  for (const std::uint64_t seed : {3ULL, 6ULL, 9ULL}) expectNoAlarms("lab", seed);
+  for (std::uint64_t seed = 1; seed <= 10; ++seed) {
+    const char* worlds[] = {"lab", "corridor", "office"};
+    expectNoAlarms(worlds[seed % 3], seed);
+  }
 }
 
 }  // namespace

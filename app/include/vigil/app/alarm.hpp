@@ -3,19 +3,35 @@
 // a track that the gate confirms raises an alarm event, once per object.
 //
 // "The same object" (decided): the particle filter follows one blob and
-// re-finds it after a short loss near where it was; the robot meanwhile moves
-// along the route. An object is remembered by where it was last seen: route
-// position and azimuth. A newly confirmed track within same_object_route_m of
-// route and same_object_azimuth_deg of azimuth of a remembered object is that
-// object again (no second alarm); so is a track that jumps less than
-// max_step_deg per frame while it stays confirmed. A jump further than that
-// while confirmed is a different blob (the filter moved to another object)
-// and is judged afresh. The memory is cleared at the start of each pass, so
-// that a suitcase still there on the next lap is reported again.
+// re-finds it after a loss near where it was; the robot meanwhile moves along
+// the route, so the bearing of a still object swings as it is passed, and a
+// walker is lost behind furniture and found again metres away. Objects are
+// therefore remembered where they are in the world: the blob's lowest pixel
+// is taken as its foot on the floor, which with the camera's height gives a
+// range (paper Fig. 1: the mirror looks down on the floor around the robot),
+// and with the robot's odometry pose a position in the pass's odometry frame.
+//
+// A new confirmed track is a candidate first: it must be followed for
+// alarm_after_s before it can alarm (a patch of floor that parallax makes
+// differ for a few frames is not an intruder), and over that time it shows
+// whether it moves. Then:
+//   - a still candidate is a remembered still object when it lies within
+//     same_place_m (+ range_error_fraction of its range) of it;
+//   - a moving candidate is a remembered walker when the walker, at
+//     walking_speed_mps since it was last seen, could have got there;
+//   - otherwise it is new: remembered, and it alarms.
+// A track that jumps more than max_step_deg per frame while confirmed has
+// moved to another blob and is judged afresh. The memory is cleared at the
+// start of each pass, so that a suitcase still there on the next lap is
+// reported again. Without a pose (a firmware without odometry) the older
+// bearing rule applies: same object when within same_object_azimuth_deg and
+// same_object_route_m of route, or seen within same_object_gap_s.
 #include <array>
 #include <cstdint>
 #include <optional>
 #include <string_view>
+
+#include <opencv2/core.hpp>
 
 #include "vigil/dsp/panorama.hpp"
 #include "vigil/dsp/particle_tracker.hpp"
@@ -34,6 +50,33 @@ struct AlarmParams {
   // person 1.5 m away walking 1.5 m/s across the view moves ~4 deg per frame
   // at 15 Hz; passing a suitcase 0.7 m beside the route at 0.5 m/s, ~3 deg.
   double max_step_deg = 15.0;
+
+  // World positions (see the header comment). Measured in the simulated
+  // office, lab and corridor (docs/anomaly.md "In the closed loop").
+  double camera_height_m = 1.30;  // mirror above the floor (paper §2: 130 cm)
+  double max_range_m = 12.0;      // a foot nearer the horizon than this is placed here
+  double same_place_m = 1.0;
+  double range_error_fraction = 0.2;  // one panorama row is ~3 % of range at 5 m
+  double walking_speed_mps = 1.5;
+  // A candidate whose foot moved faster than this on average is a walker:
+  // the person walks at ~1.1 m/s, a still object's foot wanders by the range
+  // error as the robot passes it.
+  // Measured: still objects 0.00-0.05 m/s (suitcase, floor patches), the
+  // walker 0.26-0.39 m/s where it turns or walks towards the robot, 0.6-2 m/s
+  // otherwise.
+  double moving_speed_mps = 0.25;
+  double alarm_after_s = 0.5;
+  // A candidate whose foot moved faster than this is not one object (the
+  // foot row jumped between blobs, or the blob does not reach the floor): it
+  // is followed afresh rather than alarmed.
+  double implausible_speed_mps = 3.0;
+  // No alarm before the robot has gone this far along the route in a pass:
+  // a patrol may start up to ~30 cm off the taught start, and until the
+  // steering law has brought the robot onto the path (measured: 1.2-1.3 m in
+  // the simulated worlds) surfaces near it are seen with more parallax than
+  // the detectors' disparity range covers (office seed 5: the foot of a
+  // cabinet 1.5 m away, at 0.47 m along the route).
+  double settle_m = 1.0;
 };
 
 // One alarm (plain data, for the event log, the snapshot and telemetry).
@@ -64,7 +107,24 @@ struct TrackObservation {
   // track keeps its state through a few failing frames (hysteresis); their
   // estimates are noise and neither move nor raise anything.
   bool passing = false;
+  // Where the estimate is in the world (the pass's odometry frame), when the
+  // firmware knows its pose; see footRange().
+  bool has_position = false;
+  double x_m = 0.0;
+  double y_m = 0.0;
+  double range_m = 0.0;
 };
+
+// Range along the floor to a foot seen at `foot_elevation_deg` (below the
+// horizon: negative) by a camera camera_height_m above the floor, capped at
+// max_range_m (also for a foot at or above the horizon).
+double footRange(double foot_elevation_deg, const AlarmParams& params);
+
+// The row (fractional, pixel centre) of the lowest anomaly pixel of the blob
+// under the estimate: down from the estimate within its `window` columns
+// (azimuth wraps) while the blob goes on. The estimate's own row when the
+// window holds no anomaly pixel at or below it.
+float footRow(const cv::Mat& mask, const dsp::TrackEstimate& estimate, int window);
 
 class AlarmLogic {
  public:
@@ -84,10 +144,27 @@ class AlarmLogic {
     double route_m = 0.0;
     double azimuth_deg = 0.0;
     std::int64_t stamp_ns = 0;  // last seen
+    bool has_position = false;
+    bool moving = false;
+    double x_m = 0.0;  // last seen here
+    double y_m = 0.0;
+    double range_m = 0.0;
+  };
+  // A track followed for less than alarm_after_s.
+  struct Candidate {
+    bool active = false;
+    std::int64_t first_ns = 0;
+    double first_x_m = 0.0;
+    double first_y_m = 0.0;
+    Remembered last;
   };
   static constexpr std::size_t kMaxObjects = 64;
 
-  std::optional<std::size_t> findNear(double route_m, double azimuth_deg, std::int64_t stamp_ns) const;
+  static Remembered sighting(const TrackObservation& obs, double azimuth_deg);
+  std::optional<std::size_t> findNear(const Remembered& seen, bool moving) const;
+  std::optional<std::size_t> findNearByBearing(double route_m, double azimuth_deg,
+                                               std::int64_t stamp_ns) const;
+  AlarmEvent remember(const Remembered& seen, bool moving, const TrackObservation& obs);
 
   AlarmParams params_;
   dsp::PanoramaSpec panorama_;
@@ -96,6 +173,8 @@ class AlarmLogic {
   std::size_t count_ = 0;
   std::size_t oldest_ = 0;                // overwritten first when the memory is full
   std::optional<std::size_t> following_;  // the object the confirmed track is
+  Candidate candidate_;
+  std::optional<double> pass_start_m_;  // route position of the pass's first observation
   std::uint32_t next_id_ = 1;
 };
 

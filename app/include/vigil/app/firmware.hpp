@@ -235,7 +235,7 @@ class Firmware {
   void finishTeach(std::int64_t now_ns);
   Expected<void> loadRoute();
   void drainTeachSlots(std::int64_t now_ns);
-  void offerAnomalyFrame(const dsp::NavigationState& nav);
+  void offerAnomalyFrame(const dsp::NavigationState& nav, const drivers::BaseOdometry& odometry, bool have_odometry);
   void startPass();
   void driveOutputs(std::int64_t now_ns);
   void writeAlarms();
@@ -303,6 +303,12 @@ class Firmware {
     dsp::NavigationState nav{};
     std::int64_t stamp_ns = 0;
     std::uint64_t sequence = 0;
+    // The robot's odometry pose when the frame was offered: places what the
+    // anomaly task tracks in the world (alarm.hpp).
+    bool has_pose = false;
+    double x_m = 0.0;
+    double y_m = 0.0;
+    double heading_rad = 0.0;
     std::atomic<bool> full{false};  // control sets it, the anomaly task clears it
   };
   // An alarm waiting for the io task: the event and its snapshot images.
