@@ -479,6 +479,9 @@ void Firmware::io(std::int64_t now_ns) {
   // I/O here, first, so that the file work below cannot delay it: at 20 Hz
   // the link is serviced every 50 ms (BaseDriver::service()).
   devices_.base->service(now_ns);
+  // The gamepad's reads (evdev) likewise: non-blocking, before the files.
+  // GPIO buttons need no call of their own: nextPress() drains the edges.
+  if (devices_.joystick != nullptr) devices_.joystick->service(now_ns);
   if (devices_.buttons != nullptr) {
     drivers::ButtonPress p;
     while (devices_.buttons->nextPress(p)) {

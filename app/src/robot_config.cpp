@@ -1,5 +1,6 @@
 #include "vigil/app/robot_config.hpp"
 
+#include <array>
 #include <sstream>
 #include <system_error>
 
@@ -14,6 +15,7 @@ namespace {
 using detail::formatDouble;
 using detail::Reader;
 namespace fs = std::filesystem;
+constexpr std::size_t kGpioRoleCount = drivers::kGpioButtonCount + drivers::kGpioOutputCount;
 
 fs::path resolve(const fs::path& base_dir, const std::string& p) {
   if (p.empty()) return {};
@@ -76,6 +78,126 @@ void parseCamera(Reader& rd, const toml::table& t, const fs::path& base_dir, Rob
   cc.loop = rd.boolean(t, "camera", "loop", cc.loop);
   cc.stall_timeout_ms = rd.numberIn(t, "camera", "stall_timeout_ms", cc.stall_timeout_ms, 10.0, 60000.0);
   cc.reconnect_ms = rd.numberIn(t, "camera", "reconnect_ms", cc.reconnect_ms, 10.0, 60000.0);
+}
+
+// A key that belongs to other backends of `table` is an error (it would be
+// silently ignored otherwise).
+void onlyFor(Reader& rd, const toml::table& t, std::string_view table, std::string_view key, bool applies,
+             std::string_view backends, const std::string& backend) {
+  if (!rd.failed() && !applies && t.contains(key))
+    rd.fail(rd.regionOf(t, key), "'" + std::string(table) + "." + std::string(key) + "' applies to backend " +
+                                     std::string(backends) + " only (backend is \"" + backend + "\")");
+}
+
+// [base]: the ARCOS link's keys (pioneer, sim-arcos; also accepted with the
+// sim base, which ignores them, as before) or the AgileX CAN keys.
+void parseBase(Reader& rd, const toml::table& t, RobotConfig& c) {
+  rd.checkKeys(t, "base",
+               {"backend", "device", "baud", "command_rate_hz", "link_timeout_ms", "use_vel2", "interface",
+                "track_width_m", "max_linear_mps", "max_angular_radps", "command_period_ms",
+                "command_timeout_ms", "enable_retry_ms", "enable_timeout_ms"});
+  c.base.backend = rd.choice(t, "base", "backend", c.base.backend, {"sim", "sim-arcos", "pioneer", "agilex"});
+  const std::string& backend = c.base.backend;
+  const bool agilex = backend == "agilex";
+  for (std::string_view key : {"device", "baud", "command_rate_hz", "use_vel2"})
+    onlyFor(rd, t, "base", key, !agilex, "\"sim\", \"sim-arcos\" or \"pioneer\"", backend);
+  for (std::string_view key :
+       {"interface", "track_width_m", "max_linear_mps", "max_angular_radps", "command_period_ms",
+        "command_timeout_ms", "enable_retry_ms", "enable_timeout_ms"})
+    onlyFor(rd, t, "base", key, agilex, "\"agilex\"", backend);
+  c.base.device = rd.string(t, "base", "device", "");
+  // The ARCOS link (docs/drivers-serial.md); read whatever the backend so
+  // that a dump round-trips, used by pioneer and sim-arcos.
+  drivers::hw::PioneerParams& p = c.pioneer;
+  p.baud = rd.integer(t, "base", "baud", 9600, p.baud);
+  p.command_rate_hz = rd.numberIn(t, "base", "command_rate_hz", p.command_rate_hz, 1.0, 100.0);
+  p.use_vel2 = rd.boolean(t, "base", "use_vel2", p.use_vel2);
+  // The AgileX base over SocketCAN (docs/drivers-linux.md, protocols.md §2).
+  drivers::hw::AgilexCanConfig& a = c.agilex;
+  std::int64_t& link_timeout_ns = agilex ? a.link_timeout_ns : p.link_timeout_ns;
+  link_timeout_ns = msToNs(rd.numberIn(t, "base", "link_timeout_ms", nsToMs(link_timeout_ns), 50.0, 10000.0));
+  a.interface = rd.string(t, "base", "interface", a.interface);
+  a.track_width_m = rd.numberIn(t, "base", "track_width_m", a.track_width_m, 0.05, 5.0);
+  a.max_linear_mps = rd.numberIn(t, "base", "max_linear_mps", a.max_linear_mps, 0.01, 5.0);
+  a.max_angular_radps = rd.numberIn(t, "base", "max_angular_radps", a.max_angular_radps, 0.01, 10.0);
+  // 0x111 at 50 Hz (§2): a period of 10-100 ms, within the base's own 500 ms timeout.
+  a.command_period_ns =
+      msToNs(rd.numberIn(t, "base", "command_period_ms", nsToMs(a.command_period_ns), 10.0, 100.0));
+  a.command_timeout_ns =
+      msToNs(rd.numberIn(t, "base", "command_timeout_ms", nsToMs(a.command_timeout_ns), 50.0, 5000.0));
+  a.enable_retry_ns =
+      msToNs(rd.numberIn(t, "base", "enable_retry_ms", nsToMs(a.enable_retry_ns), 10.0, 5000.0));
+  a.enable_timeout_ns =
+      msToNs(rd.numberIn(t, "base", "enable_timeout_ms", nsToMs(a.enable_timeout_ns), 100.0, 60000.0));
+}
+
+// [gpio]: the backend, and for gpiod a sub-table per role (each required,
+// so that an unwired role is a decision: line = -1).
+constexpr std::array<std::string_view, kGpioRoleCount> kGpioRoles = {"teach",      "patrol",     "reset",
+                                                                     "alarm_lamp", "fault_lamp", "siren"};
+
+// Role i of kGpioRoles: the buttons, then the outputs (GpioButton, GpioOutput order).
+template <typename Config>
+auto& gpioRole(Config& g, std::size_t role) {
+  return role < drivers::kGpioButtonCount ? g.buttons[role] : g.outputs[role - drivers::kGpioButtonCount];
+}
+
+void parseGpio(Reader& rd, const toml::table& t, RobotConfig& c) {
+  rd.checkKeys(t, "gpio",
+               {"backend", "device", "debounce_ms", "consumer", "teach", "patrol", "reset", "alarm_lamp",
+                "fault_lamp", "siren"});
+  c.gpio.backend = rd.choice(t, "gpio", "backend", c.gpio.backend, {"sim", "gpiod", "none"});
+  c.gpio.device = rd.string(t, "gpio", "device", "");
+  const std::string& backend = c.gpio.backend;
+  const bool gpiod = backend == "gpiod";
+  onlyFor(rd, t, "gpio", "debounce_ms", gpiod, "\"gpiod\"", backend);
+  onlyFor(rd, t, "gpio", "consumer", gpiod, "\"gpiod\"", backend);
+  for (std::string_view role : kGpioRoles) onlyFor(rd, t, "gpio", role, gpiod, "\"gpiod\"", backend);
+  drivers::hw::GpiodConfig& g = c.gpiod;
+  g.debounce_ns = msToNs(rd.numberIn(t, "gpio", "debounce_ms", nsToMs(g.debounce_ns), 0.0, 1000.0));
+  g.consumer = rd.string(t, "gpio", "consumer", g.consumer);
+  if (!gpiod || rd.failed()) return;
+  for (std::size_t i = 0; i < kGpioRoles.size(); ++i) {
+    const std::string path = "gpio." + std::string(kGpioRoles[i]);
+    const toml::table* r = rd.table(t, "gpio", kGpioRoles[i], false);
+    if (r == nullptr) {
+      if (!rd.failed())
+        rd.fail(rd.regionOf(t, "backend"),
+                "[gpio] backend = \"gpiod\" needs [" + path + "] (chip, line; line = -1 if it is not wired)");
+      return;
+    }
+    const bool output = i >= drivers::kGpioButtonCount;
+    rd.checkKeys(*r, path, {"chip", "line", "active_low", "bias"});
+    if (!rd.failed() && output && r->contains("bias"))
+      rd.fail(rd.regionOf(*r, "bias"),
+              "'" + path + ".bias' applies to the buttons only (an output drives its line)");
+    drivers::hw::GpiodLineConfig& line = gpioRole(g, i);
+    line.offset = rd.integer(*r, path, "line", -1);
+    line.chip = rd.string(*r, path, "chip", "");
+    if (!rd.failed() && line.offset >= 0 && line.chip.empty())
+      rd.fail(r->source(), "[" + path + "] is missing required key 'chip' (the line is wired)");
+    line.active_low = rd.boolean(*r, path, "active_low", false);
+    const std::string bias =
+        rd.choice(*r, path, "bias", "as-is", {"as-is", "pull-up", "pull-down", "disabled"});
+    line.bias = bias == "pull-up"     ? drivers::hw::GpioBias::kPullUp
+                : bias == "pull-down" ? drivers::hw::GpioBias::kPullDown
+                : bias == "disabled"  ? drivers::hw::GpioBias::kDisabled
+                                      : drivers::hw::GpioBias::kAsIs;
+  }
+}
+
+const char* biasName(drivers::hw::GpioBias bias) {
+  switch (bias) {
+    case drivers::hw::GpioBias::kPullUp:
+      return "pull-up";
+    case drivers::hw::GpioBias::kPullDown:
+      return "pull-down";
+    case drivers::hw::GpioBias::kDisabled:
+      return "disabled";
+    case drivers::hw::GpioBias::kAsIs:
+      break;
+  }
+  return "as-is";
 }
 
 // [camera] as a whole, before the camera file is read.
@@ -162,26 +284,20 @@ Expected<RobotConfig> parse(std::string_view toml_text, std::string_view source_
   const toml::table* camera = rd.table(root, "", "camera", false);
   if (camera != nullptr) parseCamera(rd, *camera, base_dir, c);
   const toml::table* base = rd.table(root, "", "base", false);
-  if (base != nullptr) {
-    const toml::table* t = base;
-    rd.checkKeys(*t, "base", {"backend", "device", "baud", "command_rate_hz", "link_timeout_ms", "use_vel2"});
-    c.base.backend = rd.choice(*t, "base", "backend", c.base.backend, {"sim", "sim-arcos", "pioneer"});
-    c.base.device = rd.string(*t, "base", "device", "");
-    // The ARCOS link (docs/drivers-serial.md); read whatever the backend so
-    // that a dump round-trips, used by pioneer and sim-arcos.
-    drivers::hw::PioneerParams& p = c.pioneer;
-    p.baud = rd.integer(*t, "base", "baud", 9600, p.baud);
-    p.command_rate_hz = rd.numberIn(*t, "base", "command_rate_hz", p.command_rate_hz, 1.0, 100.0);
-    p.link_timeout_ns =
-        msToNs(rd.numberIn(*t, "base", "link_timeout_ms", nsToMs(p.link_timeout_ns), 50.0, 10000.0));
-    p.use_vel2 = rd.boolean(*t, "base", "use_vel2", p.use_vel2);
-  }
-  if (const auto* t = rd.table(root, "", "joystick", false)) {
+  if (base != nullptr) parseBase(rd, *base, c);
+  const toml::table* joystick = rd.table(root, "", "joystick", false);
+  if (const auto* t = joystick) {
     rd.checkKeys(*t, "joystick",
-                 {"backend", "device", "axis_linear", "axis_angular", "scale_linear", "scale_angular",
-                  "enable_button", "deadzone"});
-    c.joystick.backend = rd.choice(*t, "joystick", "backend", c.joystick.backend, {"scripted", "none"});
+                 {"backend", "device", "name", "required", "axis_linear", "axis_angular", "scale_linear",
+                  "scale_angular", "enable_button", "deadzone"});
+    c.joystick.backend =
+        rd.choice(*t, "joystick", "backend", c.joystick.backend, {"scripted", "evdev", "none"});
     c.joystick.device = rd.string(*t, "joystick", "device", "");
+    onlyFor(rd, *t, "joystick", "name", c.joystick.backend == "evdev", "\"evdev\"", c.joystick.backend);
+    onlyFor(rd, *t, "joystick", "required", c.joystick.backend == "evdev", "\"evdev\"", c.joystick.backend);
+    // The gamepad over evdev (docs/drivers-linux.md, protocols.md §4).
+    c.evdev.name = rd.string(*t, "joystick", "name", "");
+    c.evdev.required = rd.boolean(*t, "joystick", "required", c.evdev.required);
     // The teleop profile (ROS teleop_twist_joy's names).
     drivers::TeleopMapping& m = fw.teleop;
     m.axis_linear = rd.integer(*t, "joystick", "axis_linear", 0, m.axis_linear);
@@ -191,11 +307,8 @@ Expected<RobotConfig> parse(std::string_view toml_text, std::string_view source_
     m.enable_button = rd.integer(*t, "joystick", "enable_button", 0, m.enable_button);
     m.deadzone = rd.numberIn(*t, "joystick", "deadzone", m.deadzone, 0.0, 0.9);
   }
-  if (const auto* t = rd.table(root, "", "gpio", false)) {
-    rd.checkKeys(*t, "gpio", {"backend", "device"});
-    c.gpio.backend = rd.choice(*t, "gpio", "backend", c.gpio.backend, {"sim", "none"});
-    c.gpio.device = rd.string(*t, "gpio", "device", "");
-  }
+  const toml::table* gpio = rd.table(root, "", "gpio", false);
+  if (gpio != nullptr) parseGpio(rd, *gpio, c);
   if (const auto* t = rd.table(root, "", "navigation", false)) {
     // The steering law (paper §3.6): the robot profile's patrol speeds.
     rd.checkKeys(*t, "navigation",
@@ -278,6 +391,29 @@ Expected<RobotConfig> parse(std::string_view toml_text, std::string_view source_
   if (c.baseOverArcos() && fw.tasks.io_hz < 20.0)
     return makeError(at(base, "backend") + ": [base] backend = \"" + c.base.backend +
                      "\" needs [tasks] io_hz >= 20 (the io task services the serial link every 50 ms)");
+  if (c.base.backend == "agilex") {
+    if (auto ok = c.agilex.validate(); !ok)
+      return makeError(at(base, "interface") + ": " + ok.error().message);
+    // 0x111 goes out from the io task's service(): it must run at least as
+    // often as the command period (protocols.md §2: 50 Hz).
+    if (fw.tasks.io_hz < 1e9 / static_cast<double>(c.agilex.command_period_ns) - 1e-9)
+      return makeError(at(base, "backend") + ": [base] backend = \"agilex\" needs [tasks] io_hz >= " +
+                       formatDouble(1e9 / static_cast<double>(c.agilex.command_period_ns)) +
+                       " (0x111 every command_period_ms, sent by the io task)");
+  }
+  c.evdev.path = c.joystick.device;
+  if (c.joystick.backend == "evdev") {
+    if (c.evdev.path.empty() && c.evdev.name.empty())
+      return makeError(at(joystick, "backend") +
+                       ": [joystick] backend = \"evdev\" needs device "
+                       "(/dev/input/eventN) or name (a substring of the pad's name)");
+    if (auto ok = c.evdev.validate(); !ok)
+      return makeError(at(joystick, "device") + ": [joystick]: " + ok.error().message);
+  }
+  if (c.gpio.backend == "gpiod") {
+    if (auto ok = c.gpiod.validate(); !ok)
+      return makeError(at(gpio, "backend") + ": [gpio]: " + ok.error().message);
+  }
   if (auto m = fw.teleop.validate(); !m)
     return makeError(at(nullptr, "") + ": [joystick]: " + m.error().message);
   if (!c.camera_file.empty()) {
@@ -358,14 +494,30 @@ std::string formatRobotConfig(const RobotConfig& c) {
     << "\ntelemetry_hz = " << formatDouble(fw.tasks.telemetry_hz) << "\nrealtime = " << b(c.realtime)
     << "\n\n";
   formatCamera(o, c);
-  o << "[base]\nbackend = " << tomlString(c.base.backend) << "\ndevice = " << tomlString(c.base.device)
-    << "\nbaud = " << c.pioneer.baud << "\ncommand_rate_hz = " << formatDouble(c.pioneer.command_rate_hz)
-    << "\nlink_timeout_ms = " << formatDouble(nsToMs(c.pioneer.link_timeout_ns))
-    << "\nuse_vel2 = " << b(c.pioneer.use_vel2) << "\n\n";
+  if (c.base.backend == "agilex") {
+    const drivers::hw::AgilexCanConfig& a = c.agilex;
+    o << "[base]\nbackend = \"agilex\"\ninterface = " << tomlString(a.interface)
+      << "\ntrack_width_m = " << formatDouble(a.track_width_m)
+      << "\nmax_linear_mps = " << formatDouble(a.max_linear_mps)
+      << "\nmax_angular_radps = " << formatDouble(a.max_angular_radps)
+      << "\ncommand_period_ms = " << formatDouble(nsToMs(a.command_period_ns))
+      << "\ncommand_timeout_ms = " << formatDouble(nsToMs(a.command_timeout_ns))
+      << "\nlink_timeout_ms = " << formatDouble(nsToMs(a.link_timeout_ns))
+      << "\nenable_retry_ms = " << formatDouble(nsToMs(a.enable_retry_ns))
+      << "\nenable_timeout_ms = " << formatDouble(nsToMs(a.enable_timeout_ns)) << "\n\n";
+  } else {
+    o << "[base]\nbackend = " << tomlString(c.base.backend) << "\ndevice = " << tomlString(c.base.device)
+      << "\nbaud = " << c.pioneer.baud << "\ncommand_rate_hz = " << formatDouble(c.pioneer.command_rate_hz)
+      << "\nlink_timeout_ms = " << formatDouble(nsToMs(c.pioneer.link_timeout_ns))
+      << "\nuse_vel2 = " << b(c.pioneer.use_vel2) << "\n\n";
+  }
   const drivers::TeleopMapping& m = fw.teleop;
   o << "[joystick]\nbackend = " << tomlString(c.joystick.backend)
-    << "\ndevice = " << tomlString(c.joystick.device) << "\naxis_linear = " << m.axis_linear
-    << "\naxis_angular = " << m.axis_angular << "\nscale_linear = " << formatDouble(m.scale_linear)
+    << "\ndevice = " << tomlString(c.joystick.device);
+  if (c.joystick.backend == "evdev")
+    o << "\nname = " << tomlString(c.evdev.name) << "\nrequired = " << b(c.evdev.required);
+  o << "\naxis_linear = " << m.axis_linear << "\naxis_angular = " << m.axis_angular
+    << "\nscale_linear = " << formatDouble(m.scale_linear)
     << "\nscale_angular = " << formatDouble(m.scale_angular) << "\nenable_button = " << m.enable_button
     << "\ndeadzone = " << formatDouble(m.deadzone) << "\n\n";
   const dsp::SteeringParams& st = fw.navigator.steering;
@@ -374,7 +526,19 @@ std::string formatRobotConfig(const RobotConfig& c) {
     << "\nstraight_speed_mps = " << formatDouble(st.straight_speed_mps)
     << "\nturn_speed_mps = " << formatDouble(st.turn_speed_mps) << "\n\n";
   o << "[gpio]\nbackend = " << tomlString(c.gpio.backend) << "\ndevice = " << tomlString(c.gpio.device)
-    << "\n\n";
+    << "\n";
+  if (c.gpio.backend == "gpiod") {
+    const drivers::hw::GpiodConfig& g = c.gpiod;
+    o << "debounce_ms = " << formatDouble(nsToMs(g.debounce_ns)) << "\nconsumer = " << tomlString(g.consumer)
+      << "\n";
+    for (std::size_t i = 0; i < kGpioRoles.size(); ++i) {
+      const drivers::hw::GpiodLineConfig& line = gpioRole(g, i);
+      o << "\n[gpio." << kGpioRoles[i] << "]\nchip = " << tomlString(line.chip) << "\nline = " << line.offset
+        << "\nactive_low = " << b(line.active_low) << "\n";
+      if (i < drivers::kGpioButtonCount) o << "bias = \"" << biasName(line.bias) << "\"\n";
+    }
+  }
+  o << "\n";
   const SafetyParams& s = fw.safety;
   o << "[safety]\ncamera_timeout_ms = " << formatDouble(nsToMs(s.camera_timeout_ns))
     << "\nbase_timeout_ms = " << formatDouble(nsToMs(s.base_timeout_ns))

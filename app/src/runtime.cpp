@@ -9,6 +9,7 @@
 #include <opencv2/core.hpp>
 
 #include "vigil/app/firmware.hpp"
+#include "vigil/app/hardware.hpp"
 #include "vigil/app/sim_hardware.hpp"
 #include "vigil/app/task_table.hpp"
 #include "vigil/rtos/lockstep_scheduler.hpp"
@@ -182,8 +183,19 @@ Expected<RunReport> runRealtime(const RobotConfig& config, const RunOptions& opt
   rtos::MonotonicClock clock;
   const TimeNs wall0 = clock.now();
   std::unique_ptr<SimHardware> sim;
+  std::unique_ptr<HardwareDevices> hardware;
   FirmwareDevices devices;
-  if (config.usesSimulation()) {
+  if (config.realBase()) {
+    // The robot's own devices, configured and activated before any task
+    // runs (the Pioneer's handshake blocks here, bounded).
+    std::vector<std::string> warnings;
+    auto h = HardwareDevices::create(config, clock, &warnings);
+    if (!h) return makeError(config.source.string() + ": " + h.error().message);
+    hardware = std::move(*h);
+    devices = hardware->devices();
+    spdlog::info("devices: {}", hardware->describe());
+    for (auto& w : warnings) report.notes.push_back(std::move(w));
+  } else {
     auto s = SimHardware::create(config, clock);
     if (!s) return s.error();
     sim = std::move(*s);
@@ -284,6 +296,9 @@ Expected<RunReport> runRealtime(const RobotConfig& config, const RunOptions& opt
   anomaly->join();
   fw.io(clock.now());
   shutDown(fw, devices, clock.now(), why);
+  // Then the devices' own end: motors off, the Pioneer's STOP + CLOSE,
+  // outputs off (the firmware's tasks are gone, nothing sends any more).
+  if (hardware) hardware->stop();
 
   report.firmware_s = static_cast<double>(clock.now() - start) / 1e9;
   report.wall_s = static_cast<double>(clock.now() - wall0) / 1e9;
@@ -309,17 +324,28 @@ Expected<RunReport> runFirmware(const RobotConfig& config, const RunOptions& opt
   // their priority, not the task's (a priority inversion), and make a
   // lockstep run depend on the machine: every task computes on its thread.
   cv::setNumThreads(1);
-  if (!config.usesSimulation() && !config.realtime)
-    return makeError(config.source.string() + ": [tasks] realtime = false is for simulation only");
-  if (config.base.backend == "pioneer")
-    return makeError(config.source.string() +
-                     ": [base] backend = \"pioneer\" drives a real P3-AT, which needs a real camera "
-                     "backend (not in this build); backend = \"sim-arcos\" drives the simulated world over "
-                     "the same serial protocol");
-  if (!config.usesSimulation())
-    return makeError(config.source.string() +
-                     ": this build drives simulated devices only ([camera] and [base] "
-                     "backend = \"sim\")");
+  const std::string& source = config.source.string();
+  if (config.realBase()) {
+    // A real base: every device is the robot's own (HardwareDevices); a
+    // simulated camera, pad or GPIO has no world behind a real base.
+    if (const std::string why = hardwareMismatch(config); !why.empty()) return makeError(source + ": " + why);
+    if (!config.realtime)
+      return makeError(source +
+                       ": [tasks] realtime = false is for simulation only (lockstep has no "
+                       "clock for real devices)");
+    return runRealtime(config, options);
+  }
+  // A simulated base: the simulated world (SimHardware) owns every device.
+  if (config.joystick.backend == "evdev")
+    return makeError(source +
+                     ": [joystick] backend = \"evdev\" needs a real base ([base] backend = "
+                     "\"pioneer\" or \"agilex\"); with [base] backend = \"" +
+                     config.base.backend + "\" use \"scripted\" or \"none\"");
+  if (config.gpio.backend == "gpiod")
+    return makeError(source +
+                     ": [gpio] backend = \"gpiod\" needs a real base ([base] backend = "
+                     "\"pioneer\" or \"agilex\"); with [base] backend = \"" +
+                     config.base.backend + "\" use \"sim\" or \"none\"");
   return config.realtime ? runRealtime(config, options) : runLockstep(config, options);
 }
 

@@ -45,6 +45,15 @@ TEST(RobotConfig, ShippedFilesAreValid) {
   }
   EXPECT_FALSE(loadRobotConfig(kConfigDir / "sim.toml")->realtime);
   EXPECT_TRUE(loadRobotConfig(kConfigDir / "sim-realtime.toml")->realtime);
+  // The P3-AT example: checked without its devices (none exists here).
+  auto p3at = loadRobotConfig(kConfigDir / "robot-p3at.toml");
+  ASSERT_TRUE(p3at) << p3at.error().message;
+  EXPECT_EQ(p3at->base.backend, "pioneer");
+  EXPECT_EQ(p3at->camera.backend, "v4l2");
+  EXPECT_EQ(p3at->joystick.backend, "evdev");
+  EXPECT_EQ(p3at->gpio.backend, "gpiod");
+  EXPECT_TRUE(p3at->realBase());
+  EXPECT_FALSE(p3at->usesSimulation());
 }
 
 TEST(RobotConfig, DefaultsAreTheFirmwaresOwn) {
@@ -97,6 +106,44 @@ TEST(RobotConfig, EachBadFileIsOneLineNamingTheKey) {
        "'navigation.straight_speed_mps' must be within 0.01 and 2"},
       {base + "[sim]\nroute = [[1, 2]]\n", "'sim.route' must be [[x, y], ...] with at least two points"},
       {base + "[sim]\nroute = [[1, 2], [3, \"x\"]]\n", "'sim.route' must be"},
+      // [base] backend = "agilex": the CAN keys, not the ARCOS ones.
+      {base + "[base]\nbackend = \"agilex\"\ndevice = \"/dev/ttyUSB0\"\n",
+       "robot.toml:5:10: 'base.device' applies to backend \"sim\", \"sim-arcos\" or \"pioneer\" only "
+       "(backend "
+       "is \"agilex\")"},
+      {base + "[base]\ninterface = \"can0\"\n",
+       "robot.toml:4:13: 'base.interface' applies to backend \"agilex\" only (backend is \"sim\")"},
+      {base + "[base]\nbackend = \"agilex\"\ntrack_width_m = 0\n",
+       "robot.toml:5:17: 'base.track_width_m' must be within 0.05 and 5"},
+      {base + "[base]\nbackend = \"agilex\"\ncommand_period_ms = 500\n",
+       "'base.command_period_ms' must be within 10 and 100"},
+      {base + "[base]\nbackend = \"agilex\"\ninterface = \"a-very-long-can-name\"\n",
+       "robot.toml:5:13: agilex: interface 'a-very-long-can-name' must be 1..15 characters"},
+      {base + "[tasks]\nio_hz = 20\n[base]\nbackend = \"agilex\"\n",
+       "robot.toml:6:11: [base] backend = \"agilex\" needs [tasks] io_hz >= 50.0"},
+      // [joystick] backend = "evdev".
+      {base + "[joystick]\nbackend = \"evdev\"\n",
+       "robot.toml:4:11: [joystick] backend = \"evdev\" needs device (/dev/input/eventN) or name"},
+      {base + "[joystick]\nname = \"Xbox\"\n",
+       "robot.toml:4:8: 'joystick.name' applies to backend \"evdev\" only (backend is \"scripted\")"},
+      {base + "[joystick]\nbackend = \"hid\"\n", "'joystick.backend' must be scripted | evdev | none"},
+      // [gpio] backend = "gpiod": every role, its keys.
+      {base + "[gpio]\nbackend = \"gpiod\"\n",
+       "robot.toml:4:11: [gpio] backend = \"gpiod\" needs [gpio.teach] (chip, line; line = -1 if it is not "
+       "wired)"},
+      {base + "[gpio]\nbackend = \"gpiod\"\n[gpio.teach]\nchip = \"gpiochip0\"\nline = 17\n",
+       "needs [gpio.patrol]"},
+      {base + "[gpio]\nbackend = \"gpiod\"\n[gpio.teach]\nchip = \"gpiochip0\"\nline = 17\npull = 1\n",
+       "robot.toml:8:1: unknown key 'gpio.teach.pull'"},
+      {base + "[gpio]\nbackend = \"gpiod\"\n[gpio.teach]\nchip = \"gpiochip0\"\nline = -2\n",
+       "robot.toml:7:8: 'gpio.teach.line' must be an integer >= -1 (got -2)"},
+      {base + "[gpio]\nbackend = \"gpiod\"\n[gpio.teach]\nline = 3\n",
+       "[gpio.teach] is missing required key 'chip' (the line is wired)"},
+      {base + "[gpio]\nbackend = \"gpiod\"\n[gpio.teach]\nchip = \"gpiochip0\"\nline = 3\nbias = \"up\"\n",
+       "robot.toml:8:8: 'gpio.teach.bias' must be as-is | pull-up | pull-down | disabled (got 'up')"},
+      {base + "[gpio]\ndebounce_ms = 5\n", "'gpio.debounce_ms' applies to backend \"gpiod\" only"},
+      {base + "[gpio.teach]\nline = 3\n",
+       "'gpio.teach' applies to backend \"gpiod\" only (backend is \"sim\")"},
       // The capture backends' keys ([camera] backend = "v4l2" | "video").
       {base + "[camera]\nbackend = \"usb\"\n",
        "'camera.backend' must be sim | replay | v4l2 | video (got 'usb')"},
@@ -171,6 +218,83 @@ TEST(RobotConfig, PioneerAndSimArcosBases) {
   EXPECT_TRUE(arcos->usesSimulation());
   EXPECT_TRUE(arcos->baseOverArcos());
   EXPECT_EQ(arcos->pioneer.baud, 38400);  // the P3-AT's rate by default
+}
+
+// The six GPIO roles on gpiochip0, the siren on `siren_line`.
+std::string gpiodTables(int siren_line, const std::string& output_extra = "") {
+  std::string t = "[gpio]\nbackend = \"gpiod\"\ndebounce_ms = 20\n";
+  const char* buttons[] = {"teach", "patrol", "reset"};
+  for (int i = 0; i < 3; ++i)
+    t += "[gpio." + std::string(buttons[i]) + "]\nchip = \"gpiochip0\"\nline = " + std::to_string(17 + i) +
+         "\nactive_low = true\nbias = \"pull-up\"\n";
+  t += "[gpio.alarm_lamp]\nchip = \"gpiochip0\"\nline = 23\n" + output_extra;
+  t += "[gpio.fault_lamp]\nline = -1\n";
+  t += "[gpio.siren]\nchip = \"gpiochip0\"\nline = " + std::to_string(siren_line) + "\n";
+  return t;
+}
+
+TEST(RobotConfig, HardwareBackendsReadAndDumpBack) {
+  const std::string text = std::string(kMinimal) + kV4l2 +
+                           "[tasks]\nio_hz = 100\n"
+                           "[base]\nbackend = \"agilex\"\ninterface = \"can1\"\ntrack_width_m = 0.49\n"
+                           "max_linear_mps = 1.0\ncommand_period_ms = 10\nlink_timeout_ms = 300\n"
+                           "enable_timeout_ms = 3000\n"
+                           "[joystick]\nbackend = \"evdev\"\nname = \"Xbox Wireless\"\nrequired = true\n"
+                           "enable_button = 4\n" +
+                           gpiodTables(24);
+  auto c = parseRobotConfig(text, "robot.toml", kConfigDir);
+  ASSERT_TRUE(c) << c.error().message;
+  EXPECT_TRUE(c->realBase());
+  EXPECT_FALSE(c->usesSimulation());
+  EXPECT_EQ(c->agilex.interface, "can1");
+  EXPECT_EQ(c->agilex.track_width_m, 0.49);
+  EXPECT_EQ(c->agilex.max_linear_mps, 1.0);
+  EXPECT_EQ(c->agilex.command_period_ns, 10'000'000);
+  EXPECT_EQ(c->agilex.link_timeout_ns, 300'000'000);
+  EXPECT_EQ(c->agilex.enable_timeout_ns, 3'000'000'000);
+  EXPECT_EQ(c->agilex.command_timeout_ns, 500'000'000);  // the driver's default
+  EXPECT_EQ(c->evdev.name, "Xbox Wireless");
+  EXPECT_EQ(c->evdev.path, "");
+  EXPECT_TRUE(c->evdev.required);
+  EXPECT_EQ(c->firmware.teleop.enable_button, 4);
+  const auto& g = c->gpiod;
+  EXPECT_EQ(g.debounce_ns, 20'000'000);
+  EXPECT_EQ(g.buttons[1].chip, "gpiochip0");
+  EXPECT_EQ(g.buttons[1].offset, 18);
+  EXPECT_TRUE(g.buttons[1].active_low);
+  EXPECT_EQ(g.buttons[1].bias, vigil::drivers::hw::GpioBias::kPullUp);
+  EXPECT_EQ(g.outputs[0].offset, 23);
+  EXPECT_FALSE(g.outputs[0].active_low);
+  EXPECT_FALSE(g.outputs[1].wired());
+  EXPECT_EQ(g.outputs[2].chip, "gpiochip0");
+  EXPECT_EQ(g.outputs[2].offset, 24);
+
+  const std::string dumped = vigil::app::formatRobotConfig(*c);
+  EXPECT_EQ(dumped.find("baud"), std::string::npos) << "an ARCOS key in an agilex dump:\n" << dumped;
+  auto back = parseRobotConfig(dumped, "dump.toml", "/");
+  ASSERT_TRUE(back) << back.error().message << "\n" << dumped;
+  const std::string again = vigil::app::formatRobotConfig(*back);
+  EXPECT_EQ(again.substr(again.find('\n')), dumped.substr(dumped.find('\n')));
+  EXPECT_EQ(back->agilex.link_timeout_ns, 300'000'000);
+  EXPECT_EQ(back->gpiod.buttons[2].offset, 19);
+  EXPECT_EQ(back->gpiod.buttons[2].bias, vigil::drivers::hw::GpioBias::kPullUp);
+  EXPECT_EQ(back->evdev.name, "Xbox Wireless");
+
+  // The driver's own checks, at the key: two roles on one line; a bias on an output.
+  EXPECT_NE(errorOf(std::string(kMinimal) + gpiodTables(23)).find("robot.toml:4:11: [gpio]: gpiod"),
+            std::string::npos)
+      << errorOf(std::string(kMinimal) + gpiodTables(23));
+  EXPECT_NE(errorOf(std::string(kMinimal) + gpiodTables(24, "bias = \"pull-up\"\n"))
+                .find("'gpio.alarm_lamp.bias' applies to the buttons only"),
+            std::string::npos);
+  // evdev by path.
+  auto pad = parseRobotConfig(std::string(kMinimal) +
+                                  "[joystick]\nbackend = \"evdev\"\ndevice = "
+                                  "\"/dev/input/event3\"\n",
+                              "robot.toml", kConfigDir);
+  ASSERT_TRUE(pad) << pad.error().message;
+  EXPECT_EQ(pad->evdev.path, "/dev/input/event3");
+  EXPECT_FALSE(pad->evdev.required);
 }
 
 TEST(RobotConfig, DumpReadsBackIntoTheSameConfiguration) {

@@ -19,19 +19,35 @@
 //               0: the file's own timing), loop;
 //               v4l2 and video: stall_timeout_ms, reconnect_ms
 //               (docs/drivers-camera.md). A key of another backend is an error.
-//   [base]      backend = "sim" | "sim-arcos" | "pioneer"; device (pioneer: the
-//               serial port, e.g. /dev/ttyUSB0); the ARCOS link (pioneer and
-//               sim-arcos, docs/drivers-serial.md): baud (9600 | 19200 | 38400 |
-//               57600 | 115200, HOSTBAUD after the handshake), command_rate_hz
-//               (1-100), link_timeout_ms (50-10000), use_vel2. sim-arcos: the
-//               simulated world's base behind an ARCOS controller simulator on
-//               a pty, driven through the Pioneer driver (needs io_hz >= 20).
-//   [joystick]  backend = "scripted" | "none"; the teleop profile: axis_linear,
+//   [base]      backend = "sim" | "sim-arcos" | "pioneer" | "agilex"; device
+//               (pioneer: the serial port, e.g. /dev/ttyUSB0); the ARCOS link
+//               (pioneer and sim-arcos, docs/drivers-serial.md): baud (9600 |
+//               19200 | 38400 | 57600 | 115200, HOSTBAUD after the handshake),
+//               command_rate_hz (1-100), link_timeout_ms (50-10000), use_vel2.
+//               sim-arcos: the simulated world's base behind an ARCOS
+//               controller simulator on a pty, driven through the Pioneer
+//               driver (needs io_hz >= 20). agilex (SocketCAN, AgileX protocol
+//               v2, docs/drivers-linux.md; needs io_hz >= 50): interface
+//               ("can0"), track_width_m, max_linear_mps, max_angular_radps,
+//               command_period_ms, command_timeout_ms, link_timeout_ms,
+//               enable_retry_ms, enable_timeout_ms. A key of another backend
+//               is an error (the ARCOS keys with agilex, the CAN keys without).
+//   [joystick]  backend = "scripted" | "evdev" | "none"; evdev: device
+//               (/dev/input/eventN) or name (a substring of the pad's name,
+//               searched in /dev/input), required (fail at start when the pad
+//               is absent; else wait for it); the teleop profile: axis_linear,
 //               axis_angular, scale_linear, scale_angular, enable_button (the
 //               deadman), deadzone
 //   [navigation] the steering law: gain_per_s, max_turn_rate_radps,
 //               straight_speed_mps, turn_speed_mps
-//   [gpio]      backend = "sim" | "none"
+//   [gpio]      backend = "sim" | "gpiod" | "none"; gpiod (libgpiod 1.6,
+//               docs/drivers-linux.md): debounce_ms (0-1000), consumer, and a
+//               sub-table per role, each required: [gpio.teach],
+//               [gpio.patrol], [gpio.reset] (buttons), [gpio.alarm_lamp],
+//               [gpio.fault_lamp], [gpio.siren] (outputs), with chip
+//               ("gpiochip0", a path, label or number), line (the offset; -1:
+//               not wired), active_low, bias (buttons only: "as-is" |
+//               "pull-up" | "pull-down" | "disabled")
 //   [safety]    camera_timeout_ms, base_timeout_ms, control_miss_limit,
 //               confidence_floor, confidence_slow_factor, confidence_timeout_ms,
 //               deadman_fault
@@ -41,8 +57,9 @@
 //               anomalies (none | suitcase | person | all), lighting (none | dim | lamp-off),
 //               operator ("teach-then-patrol": a simulated operator presses the
 //               buttons and drives the pad; "none"), operator_reset_s
-// The hardware backends (serial and CAN bases, libgpiod, evdev, V4L2) are
-// added by the drivers; a backend this build does not have is an error.
+// The hardware backends' devices need not exist when the file is checked
+// (a robot file is checked on a laptop): they are opened at start
+// (app/hardware.hpp).
 #include <array>
 #include <cstdint>
 #include <filesystem>
@@ -51,6 +68,9 @@
 #include <vector>
 
 #include "vigil/app/firmware.hpp"
+#include "vigil/drivers/hw/agilex_protocol.hpp"
+#include "vigil/drivers/hw/evdev_joystick.hpp"
+#include "vigil/drivers/hw/gpiod_backend.hpp"
 #include "vigil/drivers/hw/pioneer_base.hpp"
 #include "vigil/dsp/expected.hpp"
 
@@ -99,14 +119,19 @@ struct RobotConfig {
   DeviceConfig camera{"sim", ""};
   CameraCaptureConfig camera_capture;  // backend = "v4l2" | "video"
   DeviceConfig base{"sim", ""};
-  drivers::hw::PioneerParams pioneer;  // [base] backend = "pioneer" | "sim-arcos" (device: base.device)
+  drivers::hw::PioneerParams pioneer;   // [base] backend = "pioneer" | "sim-arcos" (device: base.device)
+  drivers::hw::AgilexCanConfig agilex;  // [base] backend = "agilex"
   DeviceConfig joystick{"scripted", ""};
+  drivers::hw::EvdevConfig evdev;  // [joystick] backend = "evdev" (path: joystick.device)
   DeviceConfig gpio{"sim", ""};
+  drivers::hw::GpiodConfig gpiod;  // [gpio] backend = "gpiod"
   SimWorldConfig sim;
 
   bool usesSimulation() const {
     return camera.backend == "sim" || base.backend == "sim" || base.backend == "sim-arcos";
   }
+  // A robot's own base: the firmware runs on app::HardwareDevices.
+  bool realBase() const { return base.backend == "pioneer" || base.backend == "agilex"; }
   bool baseOverArcos() const { return base.backend == "pioneer" || base.backend == "sim-arcos"; }
 };
 

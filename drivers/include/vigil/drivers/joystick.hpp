@@ -44,6 +44,10 @@ class Joystick {
   // Fills `state` with the newest pad state; false when not ACTIVE or nothing
   // was read yet. Never blocks.
   virtual bool latest(JoystickState& state) const = 0;
+  // The firmware's io task calls it every period: a backend with a device
+  // to read (evdev) does its non-blocking reads here; never blocks, never
+  // allocates. The scripted pad needs none.
+  virtual void service(std::int64_t now_ns) { static_cast<void>(now_ns); }
 };
 
 struct TeleopCommand {

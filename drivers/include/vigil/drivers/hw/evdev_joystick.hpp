@@ -132,7 +132,7 @@ class EvdevJoystick final : public Joystick {
 
   // The io task's periodic call: reads every pending event (non-blocking),
   // notices an unplug at once, re-opens every reopen_period_ns while gone.
-  void service(std::int64_t now_ns);
+  void service(std::int64_t now_ns) override;
   EvdevHealth health() const;
   // The event node in use ("" while none): not for the control task.
   const char* devicePath() const { return open_path_.data(); }

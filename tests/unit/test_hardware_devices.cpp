@@ -1,0 +1,252 @@
+// The firmware on the robot's own devices (app::HardwareDevices): a robot
+// file naming a Pioneer base, here the ARCOS controller simulator on a real
+// pty, and a video-replay camera. HardwareDevices makes and starts each
+// device; `vigil run` on them starts, stays IDLE, and at the end of its
+// duration stops in order (the shutdown line in the event log, STOP and
+// CLOSE seen by the controller); a device that is not there is one error
+// line and exit 2; a mix of simulated and real devices is refused.
+#include <gtest/gtest.h>
+
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <atomic>
+#include <chrono>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+#include <opencv2/imgproc.hpp>
+#include <opencv2/videoio.hpp>
+
+#include "cli_runner.hpp"
+#include "test_data.hpp"
+#include "vigil/app/hardware.hpp"
+#include "vigil/app/robot_config.hpp"
+#include "vigil/app/runtime.hpp"
+#include "vigil/drivers/hw/arcos_simulator.hpp"
+#include "vigil/rtos/clock.hpp"
+
+namespace {
+
+namespace fs = std::filesystem;
+using vigil::drivers::hw::ArcosSimulator;
+using vigil::drivers::hw::ArcosSimulatorParams;
+namespace arcos = vigil::drivers::hw::arcos;
+
+const fs::path kConfigDir = fs::path(VIGIL_SOURCE_DIR) / "config";
+
+// A short MJPG clip of the camera file's size (equirect-360: 1024 x 512),
+// each frame different, replayed in a loop.
+fs::path writeClip(const fs::path& dir) {
+  const fs::path path = dir / "clip.avi";
+  cv::VideoWriter w(path.string(), cv::VideoWriter::fourcc('M', 'J', 'P', 'G'), 15.0, cv::Size(1024, 512));
+  EXPECT_TRUE(w.isOpened()) << "OpenCV cannot write MJPG .avi here";
+  for (int i = 0; i < 15; ++i) {
+    cv::Mat m(512, 1024, CV_8UC3, cv::Scalar(40 + 8 * i, 90, 160));
+    cv::circle(m, {100 + 40 * i, 256}, 60, cv::Scalar(250, 250, 250), -1);
+    w.write(m);
+  }
+  w.release();
+  return path;
+}
+
+std::string robotFile(const fs::path& dir, const std::string& base_device, const std::string& extra = "") {
+  return "[robot]\nname = \"hw-test\"\nroute_file = \"" + (dir / "route.vgr").string() +
+         "\"\nevents_dir = \"" + (dir / "events").string() +
+         "\"\n"
+         "[tasks]\nrealtime = true\n"
+         "[camera]\nbackend = \"video\"\nfile = \"" +
+         (kConfigDir / "cameras/equirect-360.toml").string() + "\"\nvideo = \"" +
+         (dir / "clip.avi").string() +
+         "\"\nrate = 15\nloop = true\n"
+         "[base]\nbackend = \"pioneer\"\ndevice = \"" +
+         base_device + "\"\nbaud = 38400\n" +
+         "[joystick]\nbackend = \"none\"\n"
+         "[gpio]\nbackend = \"none\"\n" +
+         extra;
+}
+
+// The ARCOS controller on a pty, stepped by its own thread on the steady
+// clock, as the controller board runs beside the computer.
+class Controller {
+ public:
+  explicit Controller(const fs::path& dir) : sim_(params(dir)) {
+    if (auto r = sim_.start(); !r) ADD_FAILURE() << r.error().message;
+  }
+  ~Controller() { pause(); }
+  void run() {
+    done_ = false;
+    thread_ = std::thread([this] {
+      while (!done_.load()) {
+        sim_.step(nowNs());
+        std::this_thread::sleep_for(std::chrono::microseconds(500));
+      }
+    });
+  }
+  // Stops the thread; the simulator's state may be read until run() again.
+  void pause() {
+    done_ = true;
+    if (thread_.joinable()) thread_.join();
+  }
+  const ArcosSimulator& sim() const { return sim_; }
+  std::string path() const { return sim_.devicePath(); }
+
+ private:
+  static std::int64_t nowNs() {
+    return std::chrono::duration_cast<std::chrono::nanoseconds>(
+               std::chrono::steady_clock::now().time_since_epoch())
+        .count();
+  }
+  static ArcosSimulatorParams params(const fs::path& dir) {
+    ArcosSimulatorParams p;
+    p.link_path = (dir / ("pioneer-" + std::to_string(::getpid()))).string();
+    return p;
+  }
+  ArcosSimulator sim_;
+  std::atomic<bool> done_{true};
+  std::thread thread_;
+};
+
+std::vector<nlohmann::json> events(const fs::path& log) {
+  std::vector<nlohmann::json> out;
+  std::ifstream in(log);
+  for (std::string line; std::getline(in, line);) out.push_back(nlohmann::json::parse(line));
+  return out;
+}
+
+TEST(HardwareDevices, MakesAndStartsTheConfiguredDevicesAndStopsThemInOrder) {
+  const auto dir = vigil::test::scratchDir("hardware_devices");
+  writeClip(dir);
+  Controller controller(dir);
+  auto config = vigil::app::parseRobotConfig(robotFile(dir, controller.path()), "robot.toml", dir);
+  ASSERT_TRUE(config) << config.error().message;
+  ASSERT_TRUE(config->realBase());
+  EXPECT_EQ(vigil::app::hardwareMismatch(*config), "");
+
+  const vigil::rtos::MonotonicClock clock;
+  controller.run();
+  auto hw = vigil::app::HardwareDevices::create(*config, clock);
+  // configure() waits for the SYNC replies only: OPEN and ENABLE reach the
+  // controller's next steps.
+  std::this_thread::sleep_for(std::chrono::milliseconds(200));
+  controller.pause();
+  ASSERT_TRUE(hw) << hw.error().message;
+  // The base handshook and is enabled; the camera replays; no pad, no GPIO.
+  ASSERT_NE((*hw)->pioneer(), nullptr);
+  EXPECT_TRUE((*hw)->pioneer()->linked());
+  EXPECT_EQ((*hw)->base().state(), vigil::drivers::LifecycleState::kActive);
+  EXPECT_TRUE(controller.sim().open());
+  EXPECT_TRUE(controller.sim().motorsEnabled());
+  const vigil::app::FirmwareDevices d = (*hw)->devices();
+  EXPECT_NE(d.camera, nullptr);
+  EXPECT_EQ(d.base, &(*hw)->base());
+  EXPECT_EQ(d.joystick, nullptr);
+  EXPECT_EQ(d.outputs, nullptr);
+  EXPECT_EQ(d.buttons, nullptr);
+  EXPECT_NE((*hw)->describe().find("pioneer"), std::string::npos) << (*hw)->describe();
+  vigil::drivers::CameraFrame frame;
+  vigil::drivers::GrabStatus status = vigil::drivers::GrabStatus::kNoFrame;
+  for (int i = 0; i < 200 && status != vigil::drivers::GrabStatus::kOk; ++i) {
+    status = d.camera->grab(frame);
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  EXPECT_EQ(status, vigil::drivers::GrabStatus::kOk);
+  EXPECT_EQ(frame.image.cols, 1024);
+
+  // The ordered end: motors off, STOP, CLOSE.
+  controller.run();
+  (*hw)->stop();
+  std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  controller.pause();
+  EXPECT_FALSE(controller.sim().open());
+  EXPECT_FALSE(controller.sim().motorsEnabled());
+  EXPECT_GE(controller.sim().counts().closes, 1u);
+  EXPECT_GE(controller.sim().counts().count(arcos::Command::kStop), 1u);
+}
+
+TEST(HardwareDevices, VigilRunOnAPioneerStaysIdleAndStopsInOrderAtTheEnd) {
+  const auto dir = vigil::test::scratchDir("hardware_run");
+  writeClip(dir);
+  Controller controller(dir);
+  std::ofstream(dir / "robot.toml") << robotFile(dir, controller.path());
+  controller.run();
+  const auto t0 = std::chrono::steady_clock::now();
+  const auto r =
+      vigil::test::runVigil("run --config '" + (dir / "robot.toml").string() + "' --duration 3", dir);
+  const double wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  controller.pause();
+  std::printf("vigil run: exit %d after %.2f s wall\n%s", r.rc, wall_s, r.out.c_str());
+  ASSERT_EQ(r.rc, 0) << r.out << r.err;
+  EXPECT_LT(wall_s, 12.0);
+  EXPECT_NE(r.out.find("final state IDLE"), std::string::npos) << r.out;
+  // Nothing moved it out of IDLE; the last line is the ordered end.
+  const auto log = events(dir / "events" / "events.jsonl");
+  ASSERT_FALSE(log.empty());
+  for (const auto& e : log)
+    if (e["kind"] == "transition") ADD_FAILURE() << "a transition in an idle run: " << e.dump();
+  EXPECT_EQ(log.back()["kind"], "shutdown");
+  EXPECT_EQ(log.back()["detail"], "duration reached");
+  // The controller saw the handshake, the motors enabled, and STOP + CLOSE at the end.
+  const auto& counts = controller.sim().counts();
+  EXPECT_GE(counts.opens, 1u);
+  EXPECT_GE(counts.count(arcos::Command::kEnable), 1u);
+  EXPECT_GE(counts.count(arcos::Command::kStop), 1u);
+  EXPECT_GE(counts.closes, 1u);
+  EXPECT_FALSE(controller.sim().open());
+  EXPECT_GE(counts.sips, 20u) << "SIPs at 10 Hz for 3 s";
+}
+
+TEST(HardwareDevices, AMissingDeviceIsOneLineAndExit2) {
+  const auto dir = vigil::test::scratchDir("hardware_missing");
+  writeClip(dir);
+  std::ofstream(dir / "robot.toml") << robotFile(dir, "/dev/no-such-tty");
+  // The file is fine without its devices...
+  const auto check = vigil::test::runVigil("config check '" + (dir / "robot.toml").string() + "'", dir);
+  EXPECT_EQ(check.rc, 0) << check.err;
+  // ... the run names the device and the key.
+  vigil::test::expectBadInput(
+      vigil::test::runVigil("run --config '" + (dir / "robot.toml").string() + "' --duration 3", dir),
+      "[base] backend = \"pioneer\", device /dev/no-such-tty: ");
+}
+
+TEST(HardwareDevices, SimulatedAndRealDevicesDoNotMix) {
+  const auto dir = vigil::test::scratchDir("hardware_mixed");
+  writeClip(dir);
+  auto parse = [&](const std::string& text) {
+    auto c = vigil::app::parseRobotConfig(text, "robot.toml", dir);
+    EXPECT_TRUE(c) << c.error().message;
+    return *c;
+  };
+  auto expectRefused = [](const vigil::app::RobotConfig& c, const std::string& needle) {
+    auto r = vigil::app::runFirmware(c, {});
+    ASSERT_FALSE(r);
+    EXPECT_NE(r.error().message.find(needle), std::string::npos) << r.error().message;
+  };
+  // A real base with the scripted pad or the simulated GPIO lines.
+  auto c = parse(robotFile(dir, "/dev/ttyUSB0"));
+  c.joystick.backend = "scripted";
+  expectRefused(c, "[joystick] backend = \"scripted\" is simulated");
+  c = parse(robotFile(dir, "/dev/ttyUSB0"));
+  c.gpio.backend = "sim";
+  expectRefused(c, "[gpio] backend = \"sim\" is simulated");
+  // The simulated camera behind a real base.
+  c = parse(robotFile(dir, "/dev/ttyUSB0"));
+  c.camera.backend = "sim";
+  expectRefused(c, "needs a real camera");
+  // Lockstep is for simulation only.
+  c = parse(robotFile(dir, "/dev/ttyUSB0"));
+  c.realtime = false;
+  expectRefused(c, "realtime = false is for simulation only");
+  // A real pad or GPIO in front of the simulated world.
+  c = parse("[robot]\nroute_file = \"" + (dir / "route.vgr").string() +
+            "\"\n[joystick]\nbackend = \"evdev\"\ndevice = \"/dev/input/event0\"\n");
+  expectRefused(c, "[joystick] backend = \"evdev\" needs a real base");
+}
+
+}  // namespace
