@@ -39,8 +39,14 @@ Expected<std::unique_ptr<HardwareDevices>> HardwareDevices::create(const RobotCo
 
   // The camera first: its capture thread fills while the base handshakes.
   auto camera = makeCamera(config, clock, warnings);
-  if (!camera)
-    return makeError("[camera] backend = " + quoted(config.camera.backend) + ": " + camera.error().message);
+  if (!camera) {
+    // makeCamera() names the file, the backend and the device already; the
+    // caller puts the file in front of every device's error.
+    std::string message = camera.error().message;
+    if (const std::string file = config.source.string() + ": "; message.rfind(file, 0) == 0)
+      message.erase(0, file.size());
+    return makeError(message);
+  }
   hw->camera_ = std::move(*camera);
   hw->names_.push_back("camera: " + hw->camera_->describe());
 

@@ -213,6 +213,31 @@ TEST(HardwareDevices, AMissingDeviceIsOneLineAndExit2) {
   vigil::test::expectBadInput(
       vigil::test::runVigil("run --config '" + (dir / "robot.toml").string() + "' --duration 3", dir),
       "[base] backend = \"pioneer\", device /dev/no-such-tty: ");
+  // A V4L2 camera that is not plugged in.
+  std::string v4l2 = robotFile(dir, "/dev/no-such-tty");
+  v4l2.replace(v4l2.find("backend = \"video\""), 17, "backend = \"v4l2\"");
+  v4l2.replace(v4l2.find("video = \""), 0, "device = \"/dev/no-such-video\"\n#");
+  v4l2.replace(v4l2.find("rate = 15\nloop = true\n"), 22, "");
+  std::ofstream(dir / "v4l2.toml") << v4l2;
+  vigil::test::expectBadInput(
+      vigil::test::runVigil("run --config '" + (dir / "v4l2.toml").string() + "' --duration 3", dir),
+      "v4l2.toml: [camera] backend \"v4l2\": v4l2 camera /dev/no-such-video: ");
+
+  // A pad that must be there and is not: after the base's handshake.
+  Controller controller(dir);
+  auto config = vigil::app::parseRobotConfig(robotFile(dir, controller.path()), "robot.toml", dir);
+  ASSERT_TRUE(config) << config.error().message;
+  config->joystick.backend = "evdev";
+  config->evdev.path = (dir / "no-such-event").string();
+  config->evdev.required = true;
+  const vigil::rtos::MonotonicClock clock;
+  controller.run();
+  auto hw = vigil::app::HardwareDevices::create(*config, clock);
+  controller.pause();
+  ASSERT_FALSE(hw);
+  EXPECT_NE(hw.error().message.find("[joystick] backend = \"evdev\", device " + config->evdev.path + ": "),
+            std::string::npos)
+      << hw.error().message;
 }
 
 TEST(HardwareDevices, SimulatedAndRealDevicesDoNotMix) {
