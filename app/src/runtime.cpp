@@ -335,7 +335,13 @@ Expected<RunReport> runFirmware(const RobotConfig& config, const RunOptions& opt
                        "clock for real devices)");
     return runRealtime(config, options);
   }
-  // A simulated base: the simulated world (SimHardware) owns every device.
+  // A simulated base: the simulated world (SimHardware) owns every device,
+  // its camera included (a real camera would be silently replaced).
+  if (config.camera.backend != "sim")
+    return makeError(source + ": [camera] backend = \"" + config.camera.backend +
+                     "\" needs a real base ([base] backend = \"pioneer\" or \"agilex\"); with [base] "
+                     "backend = \"" +
+                     config.base.backend + "\" the simulated world renders the camera: use \"sim\"");
   if (config.joystick.backend == "evdev")
     return makeError(source +
                      ": [joystick] backend = \"evdev\" needs a real base ([base] backend = "

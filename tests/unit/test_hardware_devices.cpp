@@ -158,6 +158,34 @@ TEST(HardwareDevices, MakesAndStartsTheConfiguredDevicesAndStopsThemInOrder) {
   EXPECT_EQ(status, vigil::drivers::GrabStatus::kOk);
   EXPECT_EQ(frame.image.cols, 1024);
 
+  // The firmware's io task services the pad (evdev reads its events there),
+  // as it services the base's link.
+  struct CountingPad final : vigil::drivers::Joystick {
+    vigil::Expected<void> configure() override { return {}; }
+    vigil::Expected<void> activate() override { return {}; }
+    vigil::Expected<void> deactivate() override { return {}; }
+    vigil::drivers::LifecycleState state() const override { return vigil::drivers::LifecycleState::kActive; }
+    bool latest(vigil::drivers::JoystickState&) const override { return false; }
+    void service(std::int64_t now_ns) override {
+      ++calls;
+      last_ns = now_ns;
+    }
+    int calls = 0;
+    std::int64_t last_ns = 0;
+  } pad;
+  {
+    vigil::app::FirmwareDevices with_pad = d;
+    with_pad.joystick = &pad;
+    auto fw = vigil::app::Firmware::create(config->firmware, with_pad);
+    ASSERT_TRUE(fw) << fw.error().message;
+    controller.run();
+    (*fw)->io(clock.now());
+    (*fw)->io(clock.now() + 50'000'000);
+    controller.pause();
+    EXPECT_EQ(pad.calls, 2);
+    EXPECT_GT(pad.last_ns, 0);
+  }
+
   // The ordered end: motors off, STOP, CLOSE.
   controller.run();
   (*hw)->stop();
@@ -272,6 +300,9 @@ TEST(HardwareDevices, SimulatedAndRealDevicesDoNotMix) {
   c = parse("[robot]\nroute_file = \"" + (dir / "route.vgr").string() +
             "\"\n[joystick]\nbackend = \"evdev\"\ndevice = \"/dev/input/event0\"\n");
   expectRefused(c, "[joystick] backend = \"evdev\" needs a real base");
+  c = parse(robotFile(dir, "/dev/ttyUSB0"));
+  c.base.backend = "sim";
+  expectRefused(c, "[camera] backend = \"video\" needs a real base");
 }
 
 }  // namespace
