@@ -266,6 +266,36 @@ TEST(HardwareDevices, AMissingDeviceIsOneLineAndExit2) {
   EXPECT_NE(hw.error().message.find("[joystick] backend = \"evdev\", device " + config->evdev.path + ": "),
             std::string::npos)
       << hw.error().message;
+
+  // GPIO lines on a chip that is not there, after the base's handshake.
+  config->joystick.backend = "none";
+  config->gpio.backend = "gpiod";
+  const char* roles[] = {"teach", "patrol", "reset", "alarm_lamp", "fault_lamp", "siren"};
+  std::string gpio = robotFile(dir, controller.path());
+  gpio.replace(gpio.find("[gpio]\nbackend = \"none\"\n"), 24, "[gpio]\nbackend = \"gpiod\"\n");
+  for (int k = 0; k < 6; ++k)
+    gpio +=
+        "[gpio." + std::string(roles[k]) + "]\nchip = \"no-such-chip\"\nline = " + std::to_string(k) + "\n";
+  config = vigil::app::parseRobotConfig(gpio, "robot.toml", dir);
+  ASSERT_TRUE(config) << config.error().message;
+  controller.run();
+  hw = vigil::app::HardwareDevices::create(*config, clock);
+  controller.pause();
+  ASSERT_FALSE(hw);
+  EXPECT_NE(hw.error().message.find("[gpio] backend = \"gpiod\": "), std::string::npos) << hw.error().message;
+  EXPECT_NE(hw.error().message.find("no-such-chip"), std::string::npos) << hw.error().message;
+
+  // An AgileX base on a CAN interface that is not there.
+  std::string can = robotFile(dir, "x");
+  can.replace(can.find("backend = \"pioneer\"\ndevice = \"x\"\nbaud = 38400\n"), 46,
+              "backend = \"agilex\"\ninterface = \"nocan7\"\n");
+  can.replace(can.find("realtime = true\n"), 16, "realtime = true\nio_hz = 50\n");
+  config = vigil::app::parseRobotConfig(can, "robot.toml", dir);
+  ASSERT_TRUE(config) << config.error().message;
+  hw = vigil::app::HardwareDevices::create(*config, clock);
+  ASSERT_FALSE(hw);
+  EXPECT_NE(hw.error().message.find("[base] backend = \"agilex\", interface nocan7: "), std::string::npos)
+      << hw.error().message;
 }
 
 TEST(HardwareDevices, SimulatedAndRealDevicesDoNotMix) {
