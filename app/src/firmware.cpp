@@ -310,7 +310,12 @@ void Firmware::controlPatrol(std::int64_t now_ns, const drivers::BaseOdometry& o
 void Firmware::trackConfidence(const dsp::NavigationState& nav, std::int64_t now_ns) {
   const bool localised = nav.confidence_mass >= params_.safety.confidence_floor;
   localised_.store(localised, std::memory_order_relaxed);
-  if (localised) {
+  // Held still in ALARM the robot goes nowhere, so an uncertain place is no
+  // hazard there, and the 1 s must not run out before it moves again (a
+  // large object beside it keeps the mass low while it waits for the reset):
+  // the clock starts when it drives on, at half speed.
+  const bool held = state() == MissionState::kAlarm && params_.mission.hold_in_alarm;
+  if (localised || held) {
     low_confidence_since_ns_.store(-1, std::memory_order_relaxed);
   } else {
     std::int64_t none = -1;

@@ -56,7 +56,8 @@ TEST(FirmwareAnomaly, AnObjectInViewRaisesOneAlarmWithEventSnapshotLampAndSiren)
 
   // Something appears beside the robot (inside the mirror's ring).
   rig.texture = vigil::test::withBox(rig.texture, cv::Rect(400, 190, 70, 70), 11);
-  for (int i = 0; i < 30 && rig.firmware->state() != MissionState::kAlarm; ++i) rig.runFor(100 * kNsPerMs);
+  // (No alarm before 1 m of the pass, then 0.5 s as a candidate: app/alarm.hpp.)
+  for (int i = 0; i < 80 && rig.firmware->state() != MissionState::kAlarm; ++i) rig.runFor(100 * kNsPerMs);
   ASSERT_EQ(rig.firmware->state(), MissionState::kAlarm);
   rig.runFor(200 * kNsPerMs);  // io: outputs, the event and its snapshot
   ASSERT_EQ(rig.firmware->alarms().size(), 1u);
