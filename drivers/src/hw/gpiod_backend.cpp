@@ -91,6 +91,26 @@ gpiod_chip* GpiodBackend::chipFor(const std::string& descriptor, std::string& er
   return nullptr;
 }
 
+gpiod_line* GpiodBackend::requestLine(const GpiodLineConfig& cfg, int request_type, int flags,
+                                      const char* what, std::string& error) {
+  gpiod_chip* chip = chipFor(cfg.chip, error);
+  if (chip == nullptr) return nullptr;
+  gpiod_line* line = ::gpiod_chip_get_line(chip, static_cast<unsigned>(cfg.offset));
+  if (line == nullptr) {
+    error = std::string("get line: ") + std::strerror(errno);
+    return nullptr;
+  }
+  gpiod_line_request_config request{};
+  request.consumer = config_.consumer.c_str();
+  request.request_type = request_type;
+  request.flags = flags;
+  if (::gpiod_line_request(line, &request, 0) < 0) {
+    error = std::string("request ") + what + ": " + std::strerror(errno);
+    return nullptr;
+  }
+  return line;
+}
+
 Expected<void> GpiodBackend::configure() {
   if (auto ok = lifecycle_.checkConfigure(kDevice); !ok) return ok;
   if (auto ok = config_.validate(); !ok) return ok;
@@ -108,38 +128,21 @@ Expected<void> GpiodBackend::configure() {
   for (std::size_t i = 0; i < kGpioOutputCount; ++i) {
     const GpiodLineConfig& cfg = config_.outputs[i];
     if (!cfg.wired()) continue;
-    const char* role = toString(static_cast<GpioOutput>(i));
+    const int flags = cfg.active_low ? GPIOD_LINE_REQUEST_FLAG_ACTIVE_LOW : 0;
     std::string error;
-    gpiod_chip* chip = chipFor(cfg.chip, error);
-    if (chip == nullptr) return fail(where(role, cfg) + ": " + error);
-    gpiod_line* line = ::gpiod_chip_get_line(chip, static_cast<unsigned>(cfg.offset));
-    if (line == nullptr) return fail(where(role, cfg) + ": get line: " + std::strerror(errno));
-    gpiod_line_request_config request{};
-    request.consumer = config_.consumer.c_str();
-    request.request_type = GPIOD_LINE_REQUEST_DIRECTION_OUTPUT;
-    request.flags = cfg.active_low ? GPIOD_LINE_REQUEST_FLAG_ACTIVE_LOW : 0;
-    if (::gpiod_line_request(line, &request, 0) < 0) {
-      return fail(where(role, cfg) + ": request output: " + std::strerror(errno));
-    }
+    gpiod_line* line = requestLine(cfg, GPIOD_LINE_REQUEST_DIRECTION_OUTPUT, flags, "output", error);
+    if (line == nullptr) return fail(where(toString(static_cast<GpioOutput>(i)), cfg) + ": " + error);
     output_lines_[i] = line;
     driven_[i] = false;
   }
   for (std::size_t i = 0; i < kGpioButtonCount; ++i) {
     const GpiodLineConfig& cfg = config_.buttons[i];
     if (!cfg.wired()) continue;
-    const char* role = toString(static_cast<GpioButton>(i));
+    const int flags = (cfg.active_low ? GPIOD_LINE_REQUEST_FLAG_ACTIVE_LOW : 0) | biasFlags(cfg.bias);
     std::string error;
-    gpiod_chip* chip = chipFor(cfg.chip, error);
-    if (chip == nullptr) return fail(where(role, cfg) + ": " + error);
-    gpiod_line* line = ::gpiod_chip_get_line(chip, static_cast<unsigned>(cfg.offset));
-    if (line == nullptr) return fail(where(role, cfg) + ": get line: " + std::strerror(errno));
-    gpiod_line_request_config request{};
-    request.consumer = config_.consumer.c_str();
-    request.request_type = GPIOD_LINE_REQUEST_EVENT_BOTH_EDGES;
-    request.flags = (cfg.active_low ? GPIOD_LINE_REQUEST_FLAG_ACTIVE_LOW : 0) | biasFlags(cfg.bias);
-    if (::gpiod_line_request(line, &request, 0) < 0) {
-      return fail(where(role, cfg) + ": request both-edge events: " + std::strerror(errno));
-    }
+    gpiod_line* line =
+        requestLine(cfg, GPIOD_LINE_REQUEST_EVENT_BOTH_EDGES, flags, "both-edge events", error);
+    if (line == nullptr) return fail(where(toString(static_cast<GpioButton>(i)), cfg) + ": " + error);
     button_lines_[i] = line;
   }
   lifecycle_.commit(LifecycleState::kInactive);

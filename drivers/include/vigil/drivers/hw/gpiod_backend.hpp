@@ -101,6 +101,10 @@ class GpiodBackend final : public GpioOutputs, public GpioButtons {
   void releaseAll();
   void allOff();
   gpiod_chip* chipFor(const std::string& descriptor, std::string& error);
+  // Requests one line of `cfg` (request type and flags as libgpiod's); null
+  // and `error` on failure.
+  gpiod_line* requestLine(const GpiodLineConfig& cfg, int request_type, int flags, const char* what,
+                          std::string& error);
 
   GpiodConfig config_;
   Lifecycle lifecycle_;
