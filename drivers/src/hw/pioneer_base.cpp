@@ -260,8 +260,9 @@ bool PioneerBase::latestOdometry(BaseOdometry& out) const {
   for (;;) {
     const std::uint32_t s1 = odo_seq_.load(std::memory_order_acquire);
     if ((s1 & 1U) != 0) continue;  // the io task is mid-write (a few stores)
-    for (std::size_t i = 0; i < kOdometryWords; ++i) words[i] = odo_words_[i].load(std::memory_order_relaxed);
-    std::atomic_thread_fence(std::memory_order_acquire);
+    // Acquire loads, no fence (ThreadSanitizer does not model fences): the
+    // sequence is re-read after every word.
+    for (std::size_t i = 0; i < kOdometryWords; ++i) words[i] = odo_words_[i].load(std::memory_order_acquire);
     if (odo_seq_.load(std::memory_order_relaxed) == s1) break;
   }
   std::memcpy(static_cast<void*>(&out), words.data(), sizeof(BaseOdometry));  // trivially copyable
@@ -273,8 +274,8 @@ void PioneerBase::publish(const BaseOdometry& o) {
   std::memcpy(words.data(), &o, sizeof(BaseOdometry));
   const std::uint32_t s = odo_seq_.load(std::memory_order_relaxed);
   odo_seq_.store(s + 1, std::memory_order_relaxed);
-  std::atomic_thread_fence(std::memory_order_release);
-  for (std::size_t i = 0; i < kOdometryWords; ++i) odo_words_[i].store(words[i], std::memory_order_relaxed);
+  // Release stores: a reader that sees any new word also sees the odd sequence.
+  for (std::size_t i = 0; i < kOdometryWords; ++i) odo_words_[i].store(words[i], std::memory_order_release);
   odo_seq_.store(s + 2, std::memory_order_release);
   odo_valid_.store(true, std::memory_order_release);
 }

@@ -5,7 +5,7 @@
 // latestOdometry() / latest()), and a command the other way, without a lock
 // either side could be blocked on and without the heap.
 //
-// A sequence lock whose payload is stored as relaxed atomic words, so that a
+// A sequence lock whose payload is stored as atomic words, so that a
 // reader racing the writer reads torn words *without* a data race and then
 // sees the sequence change and retries. The writer never waits; a reader
 // retries a bounded number of times (the writer holds the odd sequence for a
@@ -37,8 +37,9 @@ class SeqlockCell {
     std::memcpy(buffer.data(), &value, sizeof(T));
     const std::uint64_t seq = seq_.load(std::memory_order_relaxed);
     seq_.store(seq + 1, std::memory_order_relaxed);
-    std::atomic_thread_fence(std::memory_order_release);
-    for (std::size_t i = 0; i < kWords; ++i) words_[i].store(buffer[i], std::memory_order_relaxed);
+    // Release stores rather than a fence (ThreadSanitizer does not model
+    // fences): a reader that sees any new word also sees the odd sequence.
+    for (std::size_t i = 0; i < kWords; ++i) words_[i].store(buffer[i], std::memory_order_release);
     seq_.store(seq + 2, std::memory_order_release);
   }
 
@@ -50,8 +51,8 @@ class SeqlockCell {
       if (before == 0) return false;
       if ((before & 1U) != 0) continue;
       std::array<std::uint64_t, kWords> buffer{};
-      for (std::size_t i = 0; i < kWords; ++i) buffer[i] = words_[i].load(std::memory_order_relaxed);
-      std::atomic_thread_fence(std::memory_order_acquire);
+      // Acquire loads: the sequence is re-read after every word.
+      for (std::size_t i = 0; i < kWords; ++i) buffer[i] = words_[i].load(std::memory_order_acquire);
       if (seq_.load(std::memory_order_relaxed) == before) {
         std::memcpy(static_cast<void*>(&out), buffer.data(), sizeof(T));
         return true;
