@@ -33,7 +33,9 @@ TEST(ThreadedRuntime, TeachAndPatrolAShortLineOnThreads) {
   ASSERT_TRUE(config) << config.error().message;
   ASSERT_TRUE(config->realtime);
   vigil::app::RunOptions options;
-  options.duration_s = 120.0;  // a limit: the operator's script ends the run long before
+  // A limit: the operator's script ends the run long before (under
+  // ThreadSanitizer the patrol with its alarms, each held 3 s, takes ~2 min).
+  options.duration_s = 300.0;
   auto report = vigil::app::runFirmware(*config, options);
   ASSERT_TRUE(report) << report.error().message;
   for (const auto& n : report->notes) std::printf("note: %s\n", n.c_str());
