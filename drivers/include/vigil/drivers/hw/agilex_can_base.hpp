@@ -47,7 +47,7 @@ class AgilexCanBase final : public BaseDriver {
   std::int64_t commandTimeoutNs() const override { return config_.command_timeout_ns; }
 
   // The io task's periodic call (every 10 ms or faster keeps the 50 Hz grid).
-  void service(std::int64_t now_ns);
+  void service(std::int64_t now_ns) override;
   AgilexStatus status() const;
   // errno of the last failed write or read (0: none): for the report line.
   int lastErrno() const { return last_errno_.load(std::memory_order_relaxed); }
@@ -101,7 +101,7 @@ class SimAgilexBase {
   Expected<void> open();  // its own CAN_RAW socket on params.interface
   void close() { socket_.close(); }
   // Reads every pending frame, advances the model to now_ns, sends what is due.
-  void service(std::int64_t now_ns);
+  void service(std::int64_t now_ns) override;
 
   // The model.
   void receive(const can_frame& frame, std::int64_t now_ns);
