@@ -101,7 +101,7 @@ class SimAgilexBase {
   Expected<void> open();  // its own CAN_RAW socket on params.interface
   void close() { socket_.close(); }
   // Reads every pending frame, advances the model to now_ns, sends what is due.
-  void service(std::int64_t now_ns) override;
+  void service(std::int64_t now_ns);
 
   // The model.
   void receive(const can_frame& frame, std::int64_t now_ns);
