@@ -76,6 +76,7 @@ void finish(RunReport& report, const Firmware& fw, const SimHardware* sim) {
          {drivers::GpioOutput::kAlarmLamp, drivers::GpioOutput::kFaultLamp, drivers::GpioOutput::kSiren})
       report.outputs[drivers::toString(line)] = {sim->outputs().activations(line), sim->outputs().get(line)};
     report.operator_phase = std::string(toString(sim->phase()));
+    report.alarm_truth = sim->scoreAlarms(fw.alarms(), fw.anomalyPanorama());
     if (!sim->note().empty()) report.notes.push_back("simulated operator: " + sim->note());
   }
 }

@@ -5,6 +5,7 @@
 #include <variant>
 #include <vector>
 
+#include "vigil/app/sim_anomaly_score.hpp"
 #include "vigil/app/sim_run.hpp"
 
 namespace vigil::app {
@@ -151,8 +152,7 @@ namespace {
 drivers::sim::SimSkidSteerParams baseParams(const RobotConfig& config, const drivers::sim::World& world) {
   drivers::sim::SimSkidSteerParams p;
   p.seed = config.sim.seed;
-  const auto& wp = world.route_waypoints;
-  p.start_pose = {wp[0].x_m, wp[0].y_m, std::atan2(wp[1].y_m - wp[0].y_m, wp[1].x_m - wp[0].x_m)};
+  p.start_pose = routeStartPose(world);
   return p;
 }
 }  // namespace
@@ -164,7 +164,8 @@ SimHardware::SimHardware(const RobotConfig& config, const rtos::Clock& clock, dr
       mirror_(std::get<dsp::CatadioptricModel>(config.firmware.camera.model)),
       base_(baseParams(config, world_), clock),
       camera_period_ns_(periodNs(config.firmware.tasks.control_hz)) {
-  route_start_ = base_.truePose();
+  // Not base_.truePose(): the base takes its start pose when configured.
+  route_start_ = routeStartPose(world_);
   teach_scenario_.seed = config.sim.seed;
   patrol_scenario_ = teach_scenario_;
   patrol_scenario_.suitcase = config.sim.anomalies == "suitcase" || config.sim.anomalies == "all";
@@ -173,6 +174,7 @@ SimHardware::SimHardware(const RobotConfig& config, const rtos::Clock& clock, dr
   patrol_scenario_.lamp_off = config.sim.lighting == "lamp-off";
   const cv::Size raw(config.firmware.camera.image_width, config.firmware.camera.image_height);
   renderer_ = std::make_unique<drivers::sim::WorldRenderer>(world_, mirror_, raw, teach_scenario_);
+  frame_poses_.resize(kPoseHistory);
   back_.create(raw, CV_8UC3);
   front_.create(raw, CV_8UC3);
   base_link_ = std::make_unique<LockedBase>(*this);
@@ -217,6 +219,7 @@ void SimHardware::step(std::int64_t now_ns) {
     std::swap(back_, front_);
     front_stamp_ns_ = now_ns;
     ++front_sequence_;
+    frame_poses_[front_sequence_ % kPoseHistory] = {front_sequence_, now_ns, pose};
     frames_rendered_.fetch_add(1, std::memory_order_relaxed);
   }
 }
@@ -315,6 +318,36 @@ void SimHardware::operate(std::int64_t now_ns) {
     case OperatorPhase::kDone:
       return;
   }
+}
+
+SimHardware::AlarmTruth SimHardware::scoreAlarms(const std::vector<AlarmEvent>& alarms,
+                                                 const dsp::PanoramaSpec& anomaly_spec) const {
+  AlarmTruth truth;
+  SimAnomalyScorer scorer(world_, patrol_scenario_.suitcase, patrol_scenario_.person, anomaly_spec);
+  cv::Mat pano, object_mask, truth_mask;
+  const cv::Mat no_detection = cv::Mat::zeros(anomaly_spec.height, anomaly_spec.width, CV_8UC1);
+  for (const AlarmEvent& alarm : alarms) {
+    FramePose at;
+    {
+      const std::lock_guard<std::mutex> lock(mutex_);
+      at = frame_poses_[alarm.frame_sequence % kPoseHistory];
+    }
+    if (at.sequence != alarm.frame_sequence) {
+      ++truth.unscored;
+      continue;
+    }
+    // What the camera saw of the objects at that frame: the scorer makes an
+    // object visible there, then gives the alarm to the one at its bearing.
+    const double t_s = static_cast<double>(at.stamp_ns) / 1e9;
+    renderer_->renderPanorama(at.pose, t_s, anomaly_spec, pano, &object_mask);
+    datasetTruth(object_mask, AnomalyScoreParams{}.min_visible_pixels, truth_mask);
+    scorer.addFrame(t_s, at.pose, no_detection, truth_mask, AnomalyStatus{});
+    scorer.addAlarm(alarm, t_s, at.pose);
+  }
+  truth.suitcase = scorer.alarmsFor("suitcase");
+  truth.person = scorer.alarmsFor("person");
+  truth.unattributed = scorer.falseAlarms();
+  return truth;
 }
 
 std::string SimHardware::note() const {

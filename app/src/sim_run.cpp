@@ -129,6 +129,11 @@ struct Sample {
 
 }  // namespace
 
+drivers::sim::Pose2D routeStartPose(const drivers::sim::World& world) {
+  const auto& wp = world.route_waypoints;
+  return {wp[0].x_m, wp[0].y_m, std::atan2(wp[1].y_m - wp[0].y_m, wp[1].x_m - wp[0].x_m)};
+}
+
 CameraConfig simulatedCamera() {
   CameraConfig camera;
   camera.model = dsp::CatadioptricModel{.cx_px = 320.0,
@@ -176,8 +181,8 @@ Expected<SimSummary> runSimulation(const SimOptions& opt) {
   const CameraConfig camera = simulatedCamera();
   const auto& mirror = std::get<dsp::CatadioptricModel>(camera.model);
   const auto& wp = world->route_waypoints;
-  const double start_heading = std::atan2(wp[1].y_m - wp[0].y_m, wp[1].x_m - wp[0].x_m);
-  const Pose2D route_start{wp[0].x_m, wp[0].y_m, start_heading};
+  const Pose2D route_start = routeStartPose(*world);
+  const double start_heading = route_start.heading_rad;
 
   rtos::ManualClock clock(0);
   drivers::sim::Scenario teach_scenario;

@@ -26,13 +26,14 @@ namespace {
 using vigil::app::MissionState;
 using vigil::test::kOptimisedBuild;
 
-vigil::app::RobotConfig simConfig(const std::filesystem::path& dir, const std::string& world, bool realtime) {
+vigil::app::RobotConfig simConfig(const std::filesystem::path& dir, const std::string& world, bool realtime,
+                                  const std::string& anomalies = "all") {
   std::filesystem::remove_all(dir);
   std::filesystem::create_directories(dir);
   const std::string text = "[robot]\nroute_file = \"" + (dir / "route.vgr").string() + "\"\nevents_dir = \"" +
                            (dir / "events").string() +
                            "\"\n[tasks]\nrealtime = " + (realtime ? "true" : "false") +
-                           "\n[sim]\nworld = \"" + world + "\"\nanomalies = \"all\"\n";
+                           "\n[sim]\nworld = \"" + world + "\"\nanomalies = \"" + anomalies + "\"\n";
   auto c =
       vigil::app::parseRobotConfig(text, "test.toml", std::filesystem::path(VIGIL_SOURCE_DIR) / "config");
   EXPECT_TRUE(c) << c.error().message;
@@ -63,10 +64,13 @@ std::vector<nlohmann::json> events(const std::filesystem::path& log) {
   return out;
 }
 
-TEST(Runtime, ButtonDrivenTeachAndPatrolWithAlarmsAndNoAllocationInTheLoop) {
+// Issue 5's end-to-end run: teach button, the route driven with the pad,
+// teach button, patrol button, an alarm on the suitcase left in the
+// corridor, reset button, the route completed.
+TEST(Runtime, ButtonDrivenTeachAndPatrolAlarmsOnTheSuitcaseAndNoAllocationInTheLoop) {
   if (!kOptimisedBuild) GTEST_SKIP() << "closed-loop patrols run in the release build (make test-release)";
-  const auto dir = vigil::test::scratchDir("runtime_lab");
-  const auto config = simConfig(dir, "lab", false);
+  const auto dir = vigil::test::scratchDir("runtime_corridor");
+  const auto config = simConfig(dir, "corridor", false, "suitcase");
 
   // Allocations per control and per safety body.
   BodyAllocations control, safety;
@@ -104,8 +108,13 @@ TEST(Runtime, ButtonDrivenTeachAndPatrolWithAlarmsAndNoAllocationInTheLoop) {
   EXPECT_EQ(flow[1], "TEACH>IDLE (route saved)");
   EXPECT_EQ(flow[2], "IDLE>PATROL (patrol button)");
   EXPECT_EQ(flow.back(), "PATROL>IDLE (end of route)");
-  EXPECT_GE(alarms_raised, 1) << "the suitcase and the person are in the patrol";
+  EXPECT_EQ(alarms_raised, 1) << "one suitcase, one alarm";
   EXPECT_EQ(resets, alarms_raised) << "the operator resets each alarm";
+  // ... and it is on the suitcase: the simulator's truth at the alarm's frame.
+  ASSERT_TRUE(report->alarm_truth);
+  EXPECT_EQ(report->alarm_truth->suitcase, 1);
+  EXPECT_EQ(report->alarm_truth->unattributed, 0);
+  EXPECT_EQ(report->alarm_truth->unscored, 0);
   // Lamp and siren once per alarm, everything off at the end.
   EXPECT_EQ(report->outputs.at("siren").activations, alarms_raised);
   EXPECT_EQ(report->outputs.at("alarm_lamp").activations, alarms_raised);

@@ -52,6 +52,11 @@ nlohmann::json toJson(const RunReport& r) {
   j["notes"] = r.notes;
   j["operator"] = r.operator_phase;
   j["event_log"] = r.event_log.string();
+  if (r.alarm_truth)
+    j["alarm_truth"] = {{"suitcase", r.alarm_truth->suitcase},
+                        {"person", r.alarm_truth->person},
+                        {"unattributed", r.alarm_truth->unattributed},
+                        {"unscored", r.alarm_truth->unscored}};
   for (const TaskReport& t : r.tasks) {
     const auto& s = t.stats;
     j["tasks"][t.name] = {
@@ -88,6 +93,10 @@ int runCli(const RunCliOptions& opt) {
   std::cout << "  final state " << toString(r.final_state) << ", " << r.alarms << " alarm(s), route "
             << (r.route_completed ? "completed" : "not completed");
   if (!r.operator_phase.empty()) std::cout << ", simulated operator " << r.operator_phase;
+  if (r.alarm_truth && r.alarms > 0)
+    std::cout << "\n  alarms against the simulated truth: suitcase " << r.alarm_truth->suitcase << ", person "
+              << r.alarm_truth->person << ", on nothing " << r.alarm_truth->unattributed
+              << (r.alarm_truth->unscored > 0 ? ", unscored " + std::to_string(r.alarm_truth->unscored) : "");
   std::cout << "\n  event log " << r.event_log.string() << "\n";
   if (opt.stats) std::cout << formatRunStats(r);
   // The statistics are kept with the events: what the tasks did this run.

@@ -18,6 +18,7 @@
 #include <filesystem>
 #include <functional>
 #include <map>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -67,6 +68,14 @@ struct RunReport {
     bool on_at_end = false;
   };
   std::map<std::string, OutputUse> outputs;
+  // Simulation: the alarms scored against the world's ground truth.
+  struct AlarmTruth {
+    int suitcase = 0;
+    int person = 0;
+    int unattributed = 0;  // false alarms
+    int unscored = 0;      // frame older than the simulator's pose history
+  };
+  std::optional<AlarmTruth> alarm_truth;
 };
 
 Expected<RunReport> runFirmware(const RobotConfig& config, const RunOptions& options);

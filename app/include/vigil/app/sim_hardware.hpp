@@ -16,11 +16,13 @@
 #include <mutex>
 #include <optional>
 #include <string>
+#include <vector>
 
 #include <opencv2/core.hpp>
 
 #include "vigil/app/firmware.hpp"
 #include "vigil/app/robot_config.hpp"
+#include "vigil/app/runtime.hpp"
 #include "vigil/app/sim_arcos.hpp"
 #include "vigil/drivers/sim/renderer.hpp"
 #include "vigil/drivers/sim/scripted_gamepad.hpp"
@@ -67,6 +69,15 @@ class SimHardware {
   const drivers::sim::SimGpioOutputs& outputs() const { return outputs_; }
   std::size_t framesRendered() const { return frames_rendered_.load(std::memory_order_relaxed); }
 
+  // Which scenario object each alarm was raised on, from the renderer's
+  // ground truth at the alarm's frame (the true pose it was taken from, the
+  // objects' places then) — the firmware itself never knows. Call once the
+  // world has stopped stepping. Alarms whose frame is older than the pose
+  // history (kPoseHistory frames) count as unscored.
+  using AlarmTruth = RunReport::AlarmTruth;
+  AlarmTruth scoreAlarms(const std::vector<AlarmEvent>& alarms, const dsp::PanoramaSpec& anomaly_spec) const;
+  static constexpr std::size_t kPoseHistory = 32768;  // 36 min at 15 Hz
+
  private:
   class LockedBase;
   class LockedPad;
@@ -96,6 +107,14 @@ class SimHardware {
   std::int64_t front_stamp_ns_ = -1;
   std::uint64_t front_sequence_ = 0;
   std::atomic<std::size_t> frames_rendered_{0};
+  // The true pose each frame was rendered from, by frame sequence (a ring
+  // allocated at start: the world's task does not allocate as it runs).
+  struct FramePose {
+    std::uint64_t sequence = 0;
+    std::int64_t stamp_ns = 0;
+    drivers::sim::Pose2D pose{};
+  };
+  std::vector<FramePose> frame_poses_;  // guarded by mutex_
 
   std::unique_ptr<LockedBase> base_link_;
   std::unique_ptr<LockedPad> pad_link_;

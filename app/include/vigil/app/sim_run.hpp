@@ -14,6 +14,8 @@
 #include "vigil/app/camera_config.hpp"
 #include "vigil/app/firmware.hpp"
 #include "vigil/drivers/hw/pioneer_base.hpp"
+#include "vigil/drivers/sim/pose.hpp"
+#include "vigil/drivers/sim/world.hpp"
 #include "vigil/dsp/expected.hpp"
 #include "vigil/dsp/route_model.hpp"
 
@@ -92,6 +94,10 @@ Expected<SimSummary> runSimulation(const SimOptions& options);
 // The simulated robot's camera: a 640x480 webcam looking up into the mirror,
 // 360x64 navigation panorama.
 CameraConfig simulatedCamera();
+
+// Where a route starts: at its first waypoint, facing the second (the world
+// loader guarantees at least two).
+drivers::sim::Pose2D routeStartPose(const drivers::sim::World& world);
 
 // `name` is a world file path, or the name of a shipped world looked up in
 // the configuration folder (VIGIL_CONFIG_DIR, else the build's config/).
