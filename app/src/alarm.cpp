@@ -74,7 +74,34 @@ AlarmLogic::Remembered AlarmLogic::sighting(const TrackObservation& obs, double 
   r.x_m = obs.x_m;
   r.y_m = obs.y_m;
   r.range_m = obs.range_m;
+  r.bearing_rad = obs.bearing_rad;
   return r;
+}
+
+double AlarmLogic::footSpeedMps(const TrackStart& from, const Remembered& seen) {
+  const double dt_s = static_cast<double>(seen.stamp_ns - from.ns) / 1e9;
+  if (!seen.has_position || !(dt_s > 0.0)) return 0.0;
+  return std::hypot(seen.x_m - from.x_m, seen.y_m - from.y_m) / dt_s;
+}
+
+AlarmLogic::Motion AlarmLogic::motionOf(const TrackStart& from, const Remembered& seen) const {
+  if (footSpeedMps(from, seen) <= params_.moving_speed_mps) return Motion::kStill;
+  if (apparentSpeedMps(from, seen) > params_.moving_speed_mps) return Motion::kWalking;
+  return Motion::kUnsure;  // it moved no more than the range error explains
+}
+
+double AlarmLogic::apparentSpeedMps(const TrackStart& from, const Remembered& seen) const {
+  const double dt_s = static_cast<double>(seen.stamp_ns - from.ns) / 1e9;
+  if (!seen.has_position || !(dt_s > 0.0)) return 0.0;
+  const double dx = seen.x_m - from.x_m;
+  const double dy = seen.y_m - from.y_m;
+  const double ux = std::cos(seen.bearing_rad);
+  const double uy = std::sin(seen.bearing_rad);
+  const double radial = dx * ux + dy * uy;
+  const double across = -dx * uy + dy * ux;
+  const double range_error = params_.range_error_fraction * std::max(from.range_m, seen.range_m);
+  const double radial_beyond_error = std::max(0.0, std::abs(radial) - range_error);
+  return std::hypot(across, radial_beyond_error) / dt_s;
 }
 
 std::optional<std::size_t> AlarmLogic::findNearByBearing(double route_m, double azimuth_deg,
@@ -95,7 +122,7 @@ std::optional<std::size_t> AlarmLogic::findNearByBearing(double route_m, double 
   return best;
 }
 
-std::optional<std::size_t> AlarmLogic::findNear(const Remembered& seen, bool moving) const {
+std::optional<std::size_t> AlarmLogic::findNear(const Remembered& seen, Motion motion) const {
   if (!seen.has_position) return findNearByBearing(seen.route_m, seen.azimuth_deg, seen.stamp_ns);
   // A walker that has just stopped is still the walker for a moment.
   constexpr double kWalkerStopsS = 2.0;
@@ -106,9 +133,11 @@ std::optional<std::size_t> AlarmLogic::findNear(const Remembered& seen, bool mov
     if (!o.has_position) continue;
     const double gap_s = std::max(0.0, static_cast<double>(seen.stamp_ns - o.stamp_ns) / 1e9);
     double allowed = params_.same_place_m + params_.range_error_fraction * std::max(seen.range_m, o.range_m);
-    if (o.moving && (moving || gap_s <= kWalkerStopsS)) {
-      allowed += params_.walking_speed_mps * gap_s;
-    } else if (o.moving != moving) {
+    const bool one_walks = o.motion == Motion::kWalking || motion == Motion::kWalking;
+    const bool one_still = o.motion == Motion::kStill || motion == Motion::kStill;
+    if (!one_still || (o.motion == Motion::kWalking && gap_s <= kWalkerStopsS)) {
+      allowed += params_.walking_speed_mps * gap_s;  // it may have walked there
+    } else if (one_walks) {
       continue;  // a walker is not the suitcase it walks past, nor the other way round
     }
     const double slack = allowed - std::hypot(seen.x_m - o.x_m, seen.y_m - o.y_m);
@@ -120,7 +149,7 @@ std::optional<std::size_t> AlarmLogic::findNear(const Remembered& seen, bool mov
   return best;
 }
 
-AlarmEvent AlarmLogic::remember(const Remembered& seen, bool moving, const TrackObservation& obs) {
+AlarmEvent AlarmLogic::remember(const Remembered& seen, Motion motion, const TrackObservation& obs) {
   // A new object: remember it (overwriting the oldest when full) and alarm.
   std::size_t slot = count_;
   if (count_ < kMaxObjects) {
@@ -130,7 +159,7 @@ AlarmEvent AlarmLogic::remember(const Remembered& seen, bool moving, const Track
     oldest_ = (oldest_ + 1) % kMaxObjects;
   }
   objects_[slot] = seen;
-  objects_[slot].moving = moving;
+  objects_[slot].motion = motion;
   following_ = slot;
   AlarmEvent e;
   e.id = next_id_++;
@@ -160,9 +189,13 @@ std::optional<AlarmEvent> AlarmLogic::update(const TrackObservation& obs) {
   if (following_) {
     Remembered& o = objects_[*following_];
     if (std::abs(azimuthDifferenceDeg(azimuth, o.azimuth_deg)) <= params_.max_step_deg) {
-      const bool moving = o.moving;
-      o = seen;  // the same object, followed
-      o.moving = moving;
+      // The same object, followed. Followed longer, it shows better whether
+      // it walks: a walker that came straight at the robot (its motion all
+      // along the line of sight, within the range error) is known now.
+      const Motion motion =
+          motionOf(following_since_, seen) == Motion::kWalking ? Motion::kWalking : o.motion;
+      o = seen;
+      o.motion = motion;
       return std::nullopt;
     }
     following_.reset();  // the filter jumped to another blob: judge it afresh
@@ -170,36 +203,33 @@ std::optional<AlarmEvent> AlarmLogic::update(const TrackObservation& obs) {
   if (candidate_.active &&
       std::abs(azimuthDifferenceDeg(azimuth, candidate_.last.azimuth_deg)) > params_.max_step_deg)
     candidate_.active = false;
+  const TrackStart here{obs.stamp_ns, seen.x_m, seen.y_m, seen.range_m};
   if (!candidate_.active) {
     candidate_.active = true;
-    candidate_.first_ns = obs.stamp_ns;
-    candidate_.first_x_m = seen.x_m;
-    candidate_.first_y_m = seen.y_m;
+    candidate_.first = here;
   }
   candidate_.last = seen;
-  const double followed_s = static_cast<double>(obs.stamp_ns - candidate_.first_ns) / 1e9;
+  const double followed_s = static_cast<double>(obs.stamp_ns - candidate_.first.ns) / 1e9;
   if (followed_s < params_.alarm_after_s) return std::nullopt;
-  const double speed_mps =
-      seen.has_position && followed_s > 0.0
-          ? std::hypot(seen.x_m - candidate_.first_x_m, seen.y_m - candidate_.first_y_m) / followed_s
-          : 0.0;
-  const bool moving = speed_mps > params_.moving_speed_mps;
-  if (speed_mps > params_.implausible_speed_mps) {
-    candidate_.first_ns = obs.stamp_ns;  // not one object yet: follow it afresh
-    candidate_.first_x_m = seen.x_m;
-    candidate_.first_y_m = seen.y_m;
+  const Motion motion = motionOf(candidate_.first, seen);
+  if (footSpeedMps(candidate_.first, seen) > params_.implausible_speed_mps) {
+    candidate_.first = here;  // not one object yet: follow it afresh
     return std::nullopt;
   }
   candidate_.active = false;
-  if (auto near = findNear(seen, moving)) {
+  following_since_ = candidate_.first;
+  if (auto near = findNear(seen, motion)) {
     following_ = near;
     Remembered& o = objects_[*near];
-    const bool was_moving = o.moving;
+    // Walking once is a walker; else a still sighting settles an unsure one.
+    const Motion was = o.motion;
     o = seen;
-    o.moving = was_moving || moving;
+    o.motion = (was == Motion::kWalking || motion == Motion::kWalking) ? Motion::kWalking
+               : (was == Motion::kStill || motion == Motion::kStill)   ? Motion::kStill
+                                                                       : Motion::kUnsure;
     return std::nullopt;
   }
-  return remember(seen, moving, obs);
+  return remember(seen, motion, obs);
 }
 
 }  // namespace vigil::app

@@ -704,6 +704,7 @@ void Firmware::anomaly(std::int64_t now_ns) {
         in.heading_rad + anomaly_spec_.azimuthDeg(estimate.x_px) * (3.14159265358979323846 / 180.0);
     observation.has_position = true;
     observation.range_m = range;
+    observation.bearing_rad = bearing;
     observation.x_m = in.x_m + range * std::cos(bearing);
     observation.y_m = in.y_m + range * std::sin(bearing);
   }

@@ -132,6 +132,7 @@ TEST(AlarmLogic, MemoryFullForgetsTheOldest) {
 }
 
 // A sighting placed in the world (what the firmware adds from odometry).
+// The robot drives along the x axis, at x = route_m.
 TrackObservation placed(double t_s, double route_m, float x_px, double x_m, double y_m,
                         double range_m = 4.0) {
   TrackObservation o = seen(t_s, route_m, x_px);
@@ -139,6 +140,7 @@ TrackObservation placed(double t_s, double route_m, float x_px, double x_m, doub
   o.x_m = x_m;
   o.y_m = y_m;
   o.range_m = range_m;
+  o.bearing_rad = std::atan2(y_m, x_m - route_m);
   return o;
 }
 
@@ -186,6 +188,38 @@ TEST(AlarmLogic, AWalkerFoundAgainFarAwayIsTheSameObject) {
   EXPECT_EQ(follow(logic, 42.0, 2.0, 500.0f, 10.0, 8.0, -1.1, 0.0, 15.0), 0);
   // It turns (slow for a moment) soon after it was last seen: still it.
   EXPECT_EQ(follow(logic, 44.5, 1.0, 505.0f, 7.6, 8.0, -0.1, 0.0, 15.0), 0);
+  EXPECT_EQ(logic.alarmsRaised(), 1u);
+}
+
+TEST(AlarmLogic, AStillObjectWhoseFootJumpsAlongTheLineOfSightIsStill) {
+  // Corridor seed 2: a suitcase 3 m ahead, its blob still growing downwards
+  // as the robot approaches, so its foot (and range) moves towards the robot
+  // 0.3 m/s faster than the robot closes in. Judged walking, the same
+  // suitcase passed close by 14 s later was a second alarm.
+  AlarmLogic logic({}, kSpec, "robust");
+  logic.update(seen(0.0, 0.0, 0.0f, false));
+  int alarms = 0;
+  for (double t = 0.0; t <= 1.0; t += 1.0 / 15.0) {
+    const double robot_x = 2.0 + 0.25 * t;
+    const double range = 3.0 - 0.55 * t;  // true range 3.0 - 0.25 t, plus the foot's drift
+    alarms += logic.update(placed(10.0 + t, robot_x, 20.0f, robot_x + range, 0.3, range)) ? 1 : 0;
+  }
+  EXPECT_EQ(alarms, 1);
+  logic.update(seen(11.2, 2.3, 20.0f, false));  // lost while the robot turns
+  // Beside it, 2 s later, from the side: the same suitcase.
+  for (double t = 0.0; t <= 1.0; t += 1.0 / 15.0)
+    alarms += logic.update(placed(13.0 + t, 4.6, 300.0f, 4.9, 0.6, 0.7)) ? 1 : 0;
+  EXPECT_EQ(alarms, 1);
+}
+
+TEST(AlarmLogic, AWalkerComingStraightAtTheRobotIsAWalker) {
+  AlarmLogic logic({}, kSpec, "robust");
+  logic.update(seen(0.0, 0.0, 0.0f, false));
+  // 3 m ahead, walking at the robot at 1.1 m/s: 0.55 m in 0.5 s, more than
+  // the range error (0.6 m) allows for only once followed a little longer.
+  EXPECT_EQ(follow(logic, 10.0, 1.5, 20.0f, 5.0, 0.0, -1.1, 0.0, 2.0), 1);
+  // Re-found 3 s later 2 m to the side, walking across the view: the same walker.
+  EXPECT_EQ(follow(logic, 14.5, 1.0, 200.0f, 4.5, 2.0, -1.1, 0.0, 3.0), 0);
   EXPECT_EQ(logic.alarmsRaised(), 1u);
 }
 

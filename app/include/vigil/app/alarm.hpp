@@ -15,11 +15,21 @@
 // alarm_after_s before it can alarm (a patch of floor that parallax makes
 // differ for a few frames is not an intruder), and over that time it shows
 // whether it moves. Then:
-//   - a still candidate is a remembered still object when it lies within
-//     same_place_m (+ range_error_fraction of its range) of it;
-//   - a moving candidate is a remembered walker when the walker, at
-//     walking_speed_mps since it was last seen, could have got there;
+//   - its foot slower than moving_speed_mps: it is still; faster even
+//     when along the line of sight only what exceeds the range error
+//     (range_error_fraction of the range) counts: it walks; in between it
+//     is unsure (a suitcase whose blob is still being segmented as the
+//     robot approaches has a foot that jumps towards the robot, and so does
+//     a walker coming straight at it: corridor seed 2, lab seed 1);
+//   - a still or unsure candidate is a remembered still or unsure object
+//     when it lies within same_place_m (+ range_error_fraction of its
+//     range) of it;
+//   - a walking or unsure candidate is a remembered walking or unsure
+//     object when that, at walking_speed_mps since it was last seen, could
+//     have got there (a still one too, within 2 s: a walker that stops);
 //   - otherwise it is new: remembered, and it alarms.
+// Followed on after that, an object whose foot is seen to walk (the same
+// test over the longer time) is a walker from then on.
 // A track that jumps more than max_step_deg per frame while confirmed has
 // moved to another blob and is judged afresh. The memory is cleared at the
 // start of each pass, so that a suitcase still there on the next lap is
@@ -113,6 +123,7 @@ struct TrackObservation {
   double x_m = 0.0;
   double y_m = 0.0;
   double range_m = 0.0;
+  double bearing_rad = 0.0;  // from the robot to it, in that frame
 };
 
 // Range along the floor to a foot seen at `foot_elevation_deg` (below the
@@ -140,31 +151,45 @@ class AlarmLogic {
   std::uint32_t alarmsRaised() const { return next_id_ - 1; }
 
  private:
+  enum class Motion : std::uint8_t { kStill, kUnsure, kWalking };
   struct Remembered {
     double route_m = 0.0;
     double azimuth_deg = 0.0;
     std::int64_t stamp_ns = 0;  // last seen
     bool has_position = false;
-    bool moving = false;
+    Motion motion = Motion::kStill;
     double x_m = 0.0;  // last seen here
+    double y_m = 0.0;
+    double range_m = 0.0;
+    double bearing_rad = 0.0;
+  };
+  // Where and when a track was first seen in one stretch of following.
+  struct TrackStart {
+    std::int64_t ns = 0;
+    double x_m = 0.0;
     double y_m = 0.0;
     double range_m = 0.0;
   };
   // A track followed for less than alarm_after_s.
   struct Candidate {
     bool active = false;
-    std::int64_t first_ns = 0;
-    double first_x_m = 0.0;
-    double first_y_m = 0.0;
+    TrackStart first;
     Remembered last;
   };
+  // The foot's average speed from `from` to `seen`, counting along the line
+  // of sight only what exceeds the range error (range_error_fraction): the
+  // foot row of a blob still being segmented jumps, and that moves a still
+  // object towards or away from the robot, never across its view.
+  double apparentSpeedMps(const TrackStart& from, const Remembered& seen) const;
+  static double footSpeedMps(const TrackStart& from, const Remembered& seen);  // plain average speed
+  Motion motionOf(const TrackStart& from, const Remembered& seen) const;
   static constexpr std::size_t kMaxObjects = 64;
 
   static Remembered sighting(const TrackObservation& obs, double azimuth_deg);
-  std::optional<std::size_t> findNear(const Remembered& seen, bool moving) const;
+  std::optional<std::size_t> findNear(const Remembered& seen, Motion motion) const;
   std::optional<std::size_t> findNearByBearing(double route_m, double azimuth_deg,
                                                std::int64_t stamp_ns) const;
-  AlarmEvent remember(const Remembered& seen, bool moving, const TrackObservation& obs);
+  AlarmEvent remember(const Remembered& seen, Motion motion, const TrackObservation& obs);
 
   AlarmParams params_;
   dsp::PanoramaSpec panorama_;
@@ -173,6 +198,7 @@ class AlarmLogic {
   std::size_t count_ = 0;
   std::size_t oldest_ = 0;                // overwritten first when the memory is full
   std::optional<std::size_t> following_;  // the object the confirmed track is
+  TrackStart following_since_;            // where following it began
   Candidate candidate_;
   std::optional<double> pass_start_m_;  // route position of the pass's first observation
   std::uint32_t next_id_ = 1;
