@@ -319,39 +319,40 @@ Expected<RunReport> runRealtime(const RobotConfig& config, const RunOptions& opt
 
 }  // namespace
 
+std::string runMismatch(const RobotConfig& config) {
+  if (config.realBase()) {
+    // A real base: every device is the robot's own (HardwareDevices); a
+    // simulated camera, pad or GPIO has no world behind a real base.
+    if (std::string why = hardwareMismatch(config); !why.empty()) return why;
+    if (!config.realtime)
+      return "[tasks] realtime = false is for simulation only (lockstep has no clock for real devices)";
+    return {};
+  }
+  // A simulated base: the simulated world (SimHardware) owns every device,
+  // its camera included (a real camera would be silently replaced).
+  if (config.camera.backend != "sim")
+    return "[camera] backend = \"" + config.camera.backend +
+           "\" needs a real base ([base] backend = \"pioneer\" or \"agilex\"); with [base] backend = \"" +
+           config.base.backend + "\" the simulated world renders the camera: use \"sim\"";
+  if (config.joystick.backend == "evdev")
+    return "[joystick] backend = \"evdev\" needs a real base ([base] backend = \"pioneer\" or "
+           "\"agilex\"); with [base] backend = \"" +
+           config.base.backend + "\" use \"scripted\" or \"none\"";
+  if (config.gpio.backend == "gpiod")
+    return "[gpio] backend = \"gpiod\" needs a real base ([base] backend = \"pioneer\" or \"agilex\"); "
+           "with [base] backend = \"" +
+           config.base.backend + "\" use \"sim\" or \"none\"";
+  return {};
+}
+
 Expected<RunReport> runFirmware(const RobotConfig& config, const RunOptions& options) {
   // OpenCV's own worker threads would run the control task's image work at
   // their priority, not the task's (a priority inversion), and make a
   // lockstep run depend on the machine: every task computes on its thread.
   cv::setNumThreads(1);
-  const std::string& source = config.source.string();
-  if (config.realBase()) {
-    // A real base: every device is the robot's own (HardwareDevices); a
-    // simulated camera, pad or GPIO has no world behind a real base.
-    if (const std::string why = hardwareMismatch(config); !why.empty()) return makeError(source + ": " + why);
-    if (!config.realtime)
-      return makeError(source +
-                       ": [tasks] realtime = false is for simulation only (lockstep has no "
-                       "clock for real devices)");
-    return runRealtime(config, options);
-  }
-  // A simulated base: the simulated world (SimHardware) owns every device,
-  // its camera included (a real camera would be silently replaced).
-  if (config.camera.backend != "sim")
-    return makeError(source + ": [camera] backend = \"" + config.camera.backend +
-                     "\" needs a real base ([base] backend = \"pioneer\" or \"agilex\"); with [base] "
-                     "backend = \"" +
-                     config.base.backend + "\" the simulated world renders the camera: use \"sim\"");
-  if (config.joystick.backend == "evdev")
-    return makeError(source +
-                     ": [joystick] backend = \"evdev\" needs a real base ([base] backend = "
-                     "\"pioneer\" or \"agilex\"); with [base] backend = \"" +
-                     config.base.backend + "\" use \"scripted\" or \"none\"");
-  if (config.gpio.backend == "gpiod")
-    return makeError(source +
-                     ": [gpio] backend = \"gpiod\" needs a real base ([base] backend = "
-                     "\"pioneer\" or \"agilex\"); with [base] backend = \"" +
-                     config.base.backend + "\" use \"sim\" or \"none\"");
+  if (const std::string why = runMismatch(config); !why.empty())
+    return makeError(config.source.string() + ": " + why);
+  // (A real base has realtime = true: runMismatch() refused the others.)
   return config.realtime ? runRealtime(config, options) : runLockstep(config, options);
 }
 

@@ -71,6 +71,11 @@ struct RunReport {
 
 Expected<RunReport> runFirmware(const RobotConfig& config, const RunOptions& options);
 
+// Why runFirmware() refuses `config` before opening anything ("" when it
+// would run it): simulated and real devices mixed, or lockstep with real
+// devices. `vigil doctor` refuses the same files as a bad configuration.
+std::string runMismatch(const RobotConfig& config);
+
 // The per-task table `vigil run --stats` prints (times in microseconds).
 std::string formatRunStats(const RunReport& report);
 
