@@ -30,6 +30,7 @@ int main(int argc, char** argv) {
       vigil::app::addAnomalyEvalCommand(app),
       vigil::app::addConfigCommand(app),
       vigil::app::addRunCommand(app),
+      vigil::app::addDoctorCommand(app),
   };
 
   try {

@@ -34,6 +34,7 @@ Command addSimEvalCommand(CLI::App& app);
 Command addAnomalyEvalCommand(CLI::App& app);
 Command addConfigCommand(CLI::App& app);
 Command addRunCommand(CLI::App& app);
+Command addDoctorCommand(CLI::App& app);
 
 // Prints "vigil <command>: <message>" on stderr and returns kExitBadInput.
 int badInput(const std::string& command, const std::string& message);
