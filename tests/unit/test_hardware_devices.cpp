@@ -10,7 +10,6 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
-#include <atomic>
 #include <chrono>
 #include <cstdlib>
 #include <filesystem>
@@ -20,10 +19,9 @@
 #include <vector>
 
 #include <nlohmann/json.hpp>
-#include <opencv2/imgproc.hpp>
-#include <opencv2/videoio.hpp>
 
 #include "cli_runner.hpp"
+#include "hardware_rig.hpp"
 #include "test_data.hpp"
 #include "vigil/app/hardware.hpp"
 #include "vigil/app/robot_config.hpp"
@@ -34,26 +32,9 @@
 namespace {
 
 namespace fs = std::filesystem;
-using vigil::drivers::hw::ArcosSimulator;
-using vigil::drivers::hw::ArcosSimulatorParams;
 namespace arcos = vigil::drivers::hw::arcos;
 
 const fs::path kConfigDir = fs::path(VIGIL_SOURCE_DIR) / "config";
-
-// A short MJPG clip of the camera file's size (equirect-360: 1024 x 512),
-// each frame different, replayed in a loop.
-fs::path writeClip(const fs::path& dir) {
-  const fs::path path = dir / "clip.avi";
-  cv::VideoWriter w(path.string(), cv::VideoWriter::fourcc('M', 'J', 'P', 'G'), 15.0, cv::Size(1024, 512));
-  EXPECT_TRUE(w.isOpened()) << "OpenCV cannot write MJPG .avi here";
-  for (int i = 0; i < 15; ++i) {
-    cv::Mat m(512, 1024, CV_8UC3, cv::Scalar(40 + 8 * i, 90, 160));
-    cv::circle(m, {100 + 40 * i, 256}, 60, cv::Scalar(250, 250, 250), -1);
-    w.write(m);
-  }
-  w.release();
-  return path;
-}
 
 std::string robotFile(const fs::path& dir, const std::string& base_device, const std::string& extra = "") {
   return "[robot]\nname = \"hw-test\"\nroute_file = \"" + (dir / "route.vgr").string() +
@@ -71,46 +52,8 @@ std::string robotFile(const fs::path& dir, const std::string& base_device, const
          extra;
 }
 
-// The ARCOS controller on a pty, stepped by its own thread on the steady
-// clock, as the controller board runs beside the computer.
-class Controller {
- public:
-  explicit Controller(const fs::path& dir) : sim_(params(dir)) {
-    if (auto r = sim_.start(); !r) ADD_FAILURE() << r.error().message;
-  }
-  ~Controller() { pause(); }
-  void run() {
-    done_ = false;
-    thread_ = std::thread([this] {
-      while (!done_.load()) {
-        sim_.step(nowNs());
-        std::this_thread::sleep_for(std::chrono::microseconds(500));
-      }
-    });
-  }
-  // Stops the thread; the simulator's state may be read until run() again.
-  void pause() {
-    done_ = true;
-    if (thread_.joinable()) thread_.join();
-  }
-  const ArcosSimulator& sim() const { return sim_; }
-  std::string path() const { return sim_.devicePath(); }
-
- private:
-  static std::int64_t nowNs() {
-    return std::chrono::duration_cast<std::chrono::nanoseconds>(
-               std::chrono::steady_clock::now().time_since_epoch())
-        .count();
-  }
-  static ArcosSimulatorParams params(const fs::path& dir) {
-    ArcosSimulatorParams p;
-    p.link_path = (dir / ("pioneer-" + std::to_string(::getpid()))).string();
-    return p;
-  }
-  ArcosSimulator sim_;
-  std::atomic<bool> done_{true};
-  std::thread thread_;
-};
+using Controller = vigil::test::ArcosController;
+using vigil::test::writeClip;
 
 std::vector<nlohmann::json> events(const fs::path& log) {
   std::vector<nlohmann::json> out;
