@@ -79,23 +79,35 @@ std::string addToGroup(const std::string& group) {
 
 // The two commonest reasons a device node cannot be opened, with their own
 // fixes, before the driver can only say that open() failed: the node is not
-// there (unplugged, another name), or this user may not open it (the fix
-// names the node's group: dialout, video, input...). nullopt: neither.
+// there (unplugged, another name), or this user may not open it: the fix is
+// the node's group (dialout, video, input...) where that group may open it,
+// else a udev rule giving it `usual_group`. nullopt: neither.
 std::optional<DoctorCheck> nodeProblem(const std::string& name, const std::string& path, bool write,
-                                       const std::string& missing_fix) {
+                                       const std::string& missing_fix, const std::string& usual_group) {
   struct stat st {};
   if (::stat(path.c_str(), &st) != 0) {
     const int e = errno;
     return fail(name, path + ": " + std::strerror(e), missing_fix);
   }
   // AT_EACCESS: the effective IDs, those open() uses.
-  if (::faccessat(AT_FDCWD, path.c_str(), write ? (R_OK | W_OK) : R_OK, AT_EACCESS) != 0) {
-    const int e = errno;
-    const std::string group = groupName(st.st_gid);
-    return fail(name, path + ": " + std::strerror(e) + " (the node belongs to group " + group + ")",
-                addToGroup(group));
-  }
-  return std::nullopt;
+  if (::faccessat(AT_FDCWD, path.c_str(), write ? (R_OK | W_OK) : R_OK, AT_EACCESS) == 0) return std::nullopt;
+  const int e = errno;
+  const std::string group = groupName(st.st_gid);
+  const std::string cause = path + ": " + std::strerror(e) + " (owner " + std::to_string(st.st_uid) +
+                            ", group " + group + ", mode " +
+                            [&] {
+                              std::ostringstream octal;
+                              octal << std::oct << (st.st_mode & 07777);
+                              return octal.str();
+                            }() +
+                            ")";
+  const mode_t group_needs = write ? (S_IRGRP | S_IWGRP) : S_IRGRP;
+  if (st.st_gid != 0 && (st.st_mode & group_needs) == group_needs)
+    return fail(name, cause, addToGroup(group));
+  // Root's group, or a group that may not open it: joining it does not help.
+  return fail(name, cause,
+              "a udev rule giving the device group " + usual_group +
+                  " and MODE=\"0660\" (/etc/udev/rules.d/), then " + addToGroup(usual_group));
 }
 
 // makeCamera()'s errors start with the robot file's name; the doctor's lines
@@ -178,7 +190,8 @@ DoctorCheck checkCamera(const RobotConfig& config, const DoctorTimeouts& timeout
   if (config.camera.backend == "v4l2") {
     if (auto problem = nodeProblem(name, config.camera.device, /*write=*/true,
                                    "plug the camera in, or set [camera] device (v4l2-ctl --list-devices; "
-                                   "/dev/v4l/by-id/... names stay the same across reboots)"))
+                                   "/dev/v4l/by-id/... names stay the same across reboots)",
+                                   "video"))
       return *problem;
   }
   const rtos::MonotonicClock clock;
@@ -309,7 +322,8 @@ DoctorCheck checkBase(const RobotConfig& config, const DoctorTimeouts& timeouts)
   if (config.base.backend == "pioneer") {
     if (auto problem = nodeProblem("base", config.pioneer.device, /*write=*/true,
                                    "plug in the USB-serial adapter, or set [base] device (ls -l "
-                                   "/dev/serial/by-id/: those names survive re-plugging)"))
+                                   "/dev/serial/by-id/: those names survive re-plugging)",
+                                   "dialout"))
       return *problem;
     return checkPioneer(config.pioneer, timeouts.sync_step_ns);
   }
@@ -464,7 +478,8 @@ DoctorCheck checkGamepad(const RobotConfig& config) {
   if (!by_name) {
     if (auto problem = nodeProblem(name, evdev.path, /*write=*/false,
                                    "plug the pad in, or set [joystick] device (ls -l /dev/input/by-id/: the "
-                                   "*-event-joystick names survive re-plugging) or name"))
+                                   "*-event-joystick names survive re-plugging) or name",
+                                   "input"))
       return *problem;
   }
   const rtos::MonotonicClock clock;
@@ -509,10 +524,19 @@ DoctorCheck checkGamepad(const RobotConfig& config) {
 
 namespace {
 
-// Creates a file in `dir` and removes it. The cause and fix when it cannot.
-std::optional<DoctorCheck> cannotCreateIn(const std::string& name, const fs::path& dir,
-                                          const std::string& cause_prefix) {
-  std::string templ = (dir / ".vigil-doctor-XXXXXX").string();
+std::string makeFolderFix(const fs::path& dir) {
+  return "sudo install -d -o vigil -g vigil " + dir.string() +
+         " (the package creates /var/lib/vigil), or mkdir -p " + dir.string() +
+         " as the user that runs vigil";
+}
+
+// Creates a file in `probe` and removes it; the cause and the fix when it
+// cannot. `target` is the folder the firmware wants: `probe` itself, or a
+// folder to be made below it (then making it is the fix, not opening up
+// the parent).
+std::optional<DoctorCheck> cannotCreateIn(const std::string& name, const fs::path& probe,
+                                          const fs::path& target) {
+  std::string templ = (probe / ".vigil-doctor-XXXXXX").string();
   const int fd = ::mkstemp(templ.data());
   if (fd >= 0) {
     ::close(fd);
@@ -520,18 +544,20 @@ std::optional<DoctorCheck> cannotCreateIn(const std::string& name, const fs::pat
     return std::nullopt;
   }
   const int e = errno;
-  const std::string cause =
-      cause_prefix + "cannot create a file in " + dir.string() + ": " + std::strerror(e);
+  const bool missing = probe != target;
+  const std::string cause = (missing ? target.string() + " does not exist yet and " : std::string()) +
+                            "cannot create a file in " + probe.string() + ": " + std::strerror(e);
   switch (e) {
     case EROFS:
       return fail(name, cause,
                   "use a folder on a writable filesystem ([robot] route_file / events_dir; /var/lib/vigil, "
                   "ReadWritePaths= in the unit)");
     case ENOSPC:
-      return fail(name, cause, "free space on " + dir.string() + " (df -h " + dir.string() + ")");
+      return fail(name, cause, "free space on " + probe.string() + " (df -h " + probe.string() + ")");
     default:
+      if (missing) return fail(name, cause, makeFolderFix(target));
       return fail(name, cause,
-                  "give the user write access: sudo chown vigil: " + dir.string() +
+                  "give the user write access: sudo chown vigil: " + probe.string() +
                       " (the service's user), or point [robot] route_file / events_dir at a folder it owns");
   }
 }
@@ -556,22 +582,19 @@ DoctorCheck checkWritableDir(const std::string& name, const fs::path& dir, bool 
   const std::string not_dir_fix = "point [robot] route_file / events_dir into a folder";
   if (const auto st = fs::status(dir, ec); fs::exists(st)) {
     if (!fs::is_directory(st)) return fail(name, dir.string() + " is not a folder", not_dir_fix);
-    if (auto problem = cannotCreateIn(name, dir, "")) return *problem;
+    if (auto problem = cannotCreateIn(name, dir, dir)) return *problem;
     return pass(name, dir.string() + " is writable");
   }
   if (!created_at_start)
     return fail(name,
                 dir.string() + " does not exist (the route is written there; vigil run does not create it)",
-                "sudo install -d -o vigil -g vigil " + dir.string() +
-                    " (the package creates /var/lib/vigil), or "
-                    "mkdir -p " +
-                    dir.string() + " as the user that runs vigil");
+                makeFolderFix(dir));
   fs::path parent = dir;
   while (parent.has_relative_path() && !fs::exists(parent, ec)) parent = parent.parent_path();
   if (!fs::is_directory(parent, ec))
     return fail(name, dir.string() + " cannot be created: " + parent.string() + " is not a folder",
                 not_dir_fix);
-  if (auto problem = cannotCreateIn(name, parent, dir.string() + " does not exist yet and ")) return *problem;
+  if (auto problem = cannotCreateIn(name, parent, dir)) return *problem;
   return pass(name, dir.string() + " is created at start (" + parent.string() + " is writable)");
 }
 

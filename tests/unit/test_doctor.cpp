@@ -6,12 +6,17 @@
 // silent one; a video camera delivers a frame; a bad file is exit 2.
 #include <gtest/gtest.h>
 
+#include <grp.h>
 #include <linux/input.h>
+#include <sys/stat.h>
+#include <sys/wait.h>
+#include <unistd.h>
 
 #include <array>
 #include <chrono>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <sstream>
 #include <string>
 #include <thread>
@@ -307,6 +312,84 @@ TEST(Doctor, StorageFoldersMustTakeANewFile) {
   storage = vigil::app::checkStorage(*config);
   EXPECT_FALSE(storage[0].ok);
   EXPECT_TRUE(contains(storage[0].what, "does not exist")) << storage[0].what;
+}
+
+// Runs `check` as an unprivileged user (root passes every permission
+// check): in this process when it is one, else in a child that drops root
+// for nobody and sends the result back through a pipe.
+DoctorCheck unprivileged(const std::function<DoctorCheck()>& check) {
+  if (::geteuid() != 0) return check();
+  int fds[2];
+  EXPECT_EQ(::pipe(fds), 0);
+  const pid_t pid = ::fork();
+  if (pid == 0) {
+    ::close(fds[0]);
+    if (::setgroups(0, nullptr) != 0 || ::setgid(65534) != 0 || ::setuid(65534) != 0) ::_exit(3);
+    const DoctorCheck c = check();
+    const std::string text = std::string(c.ok ? "1" : "0") + c.what + "\n" + c.fix;
+    const ssize_t written = ::write(fds[1], text.data(), text.size());
+    ::_exit(written == static_cast<ssize_t>(text.size()) ? 0 : 4);
+  }
+  ::close(fds[1]);
+  std::string text;
+  std::array<char, 512> buffer{};
+  for (ssize_t n; (n = ::read(fds[0], buffer.data(), buffer.size())) > 0;)
+    text.append(buffer.data(), static_cast<std::size_t>(n));
+  ::close(fds[0]);
+  int status = 0;
+  ::waitpid(pid, &status, 0);
+  EXPECT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0) << "the unprivileged child failed: " << status;
+  DoctorCheck c;
+  const std::size_t newline = text.find('\n');
+  if (text.empty() || newline == std::string::npos) return c;
+  c.ok = text[0] == '1';
+  c.what = text.substr(1, newline - 1);
+  c.fix = text.substr(newline + 1);
+  return c;
+}
+
+TEST(Doctor, PermissionProblemsNameTheGroupOrTheUdevRuleToAdd) {
+  const auto dir = vigil::test::scratchDir("doctor_permissions");
+  fs::permissions(dir, fs::perms::owner_all | fs::perms::group_read | fs::perms::group_exec |
+                           fs::perms::others_read | fs::perms::others_exec);
+  auto base = [&](const fs::path& device) {
+    vigil::app::RobotConfig config;
+    config.base.backend = "pioneer";
+    config.pioneer.device = device.string();
+    return unprivileged([config] { return vigil::app::checkBase(config); });
+  };
+  // Nobody may open it: joining its group would not help.
+  std::ofstream(dir / "closed-tty") << "";
+  ::chmod((dir / "closed-tty").c_str(), 0);
+  DoctorCheck c = base(dir / "closed-tty");
+  EXPECT_FALSE(c.ok);
+  EXPECT_TRUE(contains(c.what, "closed-tty: Permission denied (owner ")) << c.what;
+  EXPECT_TRUE(contains(c.fix, "a udev rule giving the device group dialout and MODE=\"0660\"")) << c.fix;
+  // Its group may: join the group.
+  if (const group* dialout = ::getgrnam("dialout");
+      dialout != nullptr &&
+      ::chown((dir / "closed-tty").c_str(), static_cast<uid_t>(-1), dialout->gr_gid) == 0) {
+    ::chmod((dir / "closed-tty").c_str(), 0060);
+    c = base(dir / "closed-tty");
+    EXPECT_FALSE(c.ok);
+    EXPECT_TRUE(contains(c.what, "group dialout, mode 60)")) << c.what;
+    EXPECT_TRUE(contains(c.fix, "add the user to group dialout (sudo usermod -aG dialout $USER")) << c.fix;
+  }
+  // A folder this user may not write: open it up; one that is to be made
+  // below it: make it.
+  const fs::path closed = dir / "closed";
+  fs::create_directory(closed);
+  ::chmod(closed.c_str(), 0555);
+  c = unprivileged([&] { return vigil::app::checkWritableDir("route store", closed, false); });
+  EXPECT_FALSE(c.ok);
+  EXPECT_EQ(c.what, "cannot create a file in " + closed.string() + ": Permission denied");
+  EXPECT_TRUE(contains(c.fix, "sudo chown vigil: " + closed.string())) << c.fix;
+  c = unprivileged([&] { return vigil::app::checkWritableDir("event log", closed / "events", true); });
+  EXPECT_FALSE(c.ok);
+  EXPECT_EQ(c.what, (closed / "events").string() + " does not exist yet and cannot create a file in " +
+                        closed.string() + ": Permission denied");
+  EXPECT_TRUE(contains(c.fix, "sudo install -d -o vigil -g vigil " + (closed / "events").string())) << c.fix;
+  ::chmod(closed.c_str(), 0755);
 }
 
 TEST(Doctor, RealTimeIsCheckedOnlyWhereItIsUsed) {
