@@ -145,6 +145,31 @@ std::string limitText(rlim_t value) {
   return value == RLIM_INFINITY ? std::string("unlimited") : std::to_string(value);
 }
 
+// Another process that has `path` open ("<pid> (<name>)"), or nullopt. Only
+// the processes this user may inspect are seen: the service's when run as
+// its user, every one as root.
+std::optional<std::string> heldByAnother(const std::string& path) {
+  std::error_code ec;
+  const fs::path target = fs::canonical(path, ec);
+  if (ec) return std::nullopt;
+  const std::string self = std::to_string(::getpid());
+  // increment(ec), not ++: processes come and go while /proc is read.
+  for (auto proc = fs::directory_iterator("/proc", ec); !ec && proc != fs::directory_iterator();
+       proc.increment(ec)) {
+    const std::string pid = proc->path().filename().string();
+    if (pid == self || !std::all_of(pid.begin(), pid.end(), [](char c) { return c >= '0' && c <= '9'; }))
+      continue;
+    std::error_code fd_ec;
+    for (auto fd = fs::directory_iterator(proc->path() / "fd", fd_ec);
+         !fd_ec && fd != fs::directory_iterator(); fd.increment(fd_ec)) {
+      std::error_code link_ec;
+      if (fs::read_symlink(fd->path(), link_ec) == target)
+        return pid + " (" + readFirstLine(proc->path() / "comm") + ")";
+    }
+  }
+  return std::nullopt;
+}
+
 // ---------------------------------------------------------------------------
 // Camera
 
@@ -238,6 +263,11 @@ DoctorCheck checkCamera(const RobotConfig& config, const DoctorTimeouts& timeout
 // Base
 
 DoctorCheck checkPioneer(const drivers::hw::PioneerParams& params, std::int64_t sync_step_ns) {
+  // SYNC0 and CLOSE on a port the running firmware uses would end its link
+  // (the robot stops, then reconnects): never speak on a port in use.
+  if (auto holder = heldByAnother(params.device))
+    return fail("base", params.device + " is open in process " + *holder + ": a handshake would end its link",
+                "stop it first (sudo systemctl stop vigil), then run vigil doctor again");
   drivers::hw::PioneerParams p = params;
   p.configure_rounds = 1;  // each baud once: a silent port fails after 5 steps
   p.sync_step_timeout_ns = sync_step_ns;

@@ -6,6 +6,7 @@
 // silent one; a video camera delivers a frame; a bad file is exit 2.
 #include <gtest/gtest.h>
 
+#include <fcntl.h>
 #include <grp.h>
 #include <linux/input.h>
 #include <sys/stat.h>
@@ -14,6 +15,7 @@
 
 #include <array>
 #include <chrono>
+#include <csignal>
 #include <filesystem>
 #include <fstream>
 #include <functional>
@@ -217,6 +219,39 @@ TEST(Doctor, ASilentSerialPortFailsWithinTheTimeout) {
   // Five bauds, one 200 ms step each.
   EXPECT_GE(wall_s, 0.9);
   EXPECT_LT(wall_s, 2.5);
+}
+
+TEST(Doctor, APortAnotherProcessHoldsIsNotSpokenOn) {
+  const auto dir = vigil::test::scratchDir("doctor_held");
+  vigil::test::ArcosController controller(dir);
+  // Another process with the port open, as the running service would have.
+  int ready[2];
+  ASSERT_EQ(::pipe(ready), 0);
+  const pid_t holder = ::fork();
+  if (holder == 0) {
+    const int fd = ::open(controller.path().c_str(), O_RDWR | O_NOCTTY);
+    const char byte = fd >= 0 ? '1' : '0';
+    if (::write(ready[1], &byte, 1) != 1) ::_exit(1);
+    ::sleep(10);
+    ::_exit(0);
+  }
+  char byte = '0';
+  ASSERT_EQ(::read(ready[0], &byte, 1), 1);
+  ASSERT_EQ(byte, '1');
+  vigil::drivers::hw::PioneerParams params;
+  params.device = controller.path();
+  controller.run();
+  const DoctorCheck c = vigil::app::checkPioneer(params, 200'000'000);
+  std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  controller.pause();
+  ::kill(holder, SIGKILL);
+  ::waitpid(holder, nullptr, 0);
+  ::close(ready[0]);
+  ::close(ready[1]);
+  EXPECT_FALSE(c.ok);
+  EXPECT_TRUE(contains(c.what, " is open in process " + std::to_string(holder) + " (")) << c.what;
+  EXPECT_TRUE(contains(c.fix, "sudo systemctl stop vigil")) << c.fix;
+  EXPECT_EQ(controller.sim().counts().packets, 0u) << "nothing was sent";
 }
 
 TEST(Doctor, AVideoCameraDeliversAFrameOfTheCameraFilesSize) {
