@@ -195,8 +195,7 @@ std::string cameraFix(const RobotConfig& config) {
   const std::string& backend = config.camera.backend;
   if (backend == "v4l2")
     return "v4l2-ctl -d " + config.camera.device +
-           " --list-formats-ext lists what the camera offers: set [camera] fourcc, fps and a size it has "
-           "(the "
+           " --list-formats-ext lists the camera's modes: set [camera] fourcc, fps and a size it has (the "
            "camera file's); close any other program using it";
   if (backend == "video") return "check [camera] video: a video file OpenCV can read, or a folder of images";
   return "check [camera] device: a folder of images";
