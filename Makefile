@@ -2,7 +2,7 @@
 #   make demo   install what is missing, build, run the main job
 #   make test   install what is missing, build, run all tests
 #   make bench  run the benchmarks, JSON into build/bench/
-.PHONY: all deps demo test test-dev test-release test-tsan test-fuzz test-kernel bench sim-eval anomaly-eval realtime-check release dev format tidy clean
+.PHONY: all deps demo test test-dev test-release test-tsan test-fuzz test-kernel test-cross cross-aarch64 sysroot-aarch64 bench sim-eval anomaly-eval realtime-check release dev format tidy clean
 
 JOBS ?= $(shell nproc)
 CTEST_ARGS ?= --output-on-failure -j$(JOBS)
@@ -68,6 +68,25 @@ test-fuzz: deps build/fuzz/build.ninja
 	cmake --build --preset fuzz -j$(JOBS)
 	ctest --preset fuzz -j$(JOBS)
 	VIGIL_FUZZ_SECONDS=$(FUZZ_SECONDS) scripts/run-fuzzers build/fuzz
+
+# The arm64 build for the onboard computer (docs/cross-build.md): the
+# sysroot of arm64 Debian packages (toolchain/make-sysroot, cached in
+# ~/.cache/vigil-sysroot-aarch64), then every target with the cross g++.
+sysroot-aarch64: deps
+	toolchain/make-sysroot
+
+build/cross-aarch64/build.ninja: CMakeLists.txt CMakePresets.json toolchain/aarch64-linux-gnu.cmake | sysroot-aarch64
+	cmake --preset cross-aarch64
+
+cross-aarch64: sysroot-aarch64 build/cross-aarch64/build.ninja
+	cmake --build --preset cross-aarch64 -j$(JOBS)
+
+# Only what runs under qemu-user: vigil --version and the pure-computation
+# tests (labels dsp and rtos); the drivers need the real kernel.
+test-cross: sysroot-aarch64 build/cross-aarch64/build.ninja
+	cmake --build --preset cross-aarch64 -j$(JOBS) --target vigil vigil_cross_tests
+	qemu-aarch64-static -L build/sysroot-aarch64 build/cross-aarch64/app/vigil --version
+	ctest --preset cross-aarch64 -j$(JOBS)
 
 # Both benchmarks write JSON; each binary measures ours against its baseline
 # in the same run (docs/performance.md explains the figures).

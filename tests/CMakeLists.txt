@@ -13,11 +13,29 @@ target_compile_definitions(vigil_test_support INTERFACE
   VIGIL_TEST_SCRATCH="${CMAKE_CURRENT_BINARY_DIR}/scratch"
   VIGIL_BINARY="$<TARGET_FILE:vigil>")
 
-# One executable per area: tests/unit/test_<area>.cpp.
+# One executable per area: tests/unit/test_<area>.cpp; one ctest test per
+# GoogleTest case, or per executable with VIGIL_TEST_PER_BINARY (the default
+# in a cross build: under qemu-user the dsp and rtos tests took 822 s of test
+# time as 331 processes and 369 s as 19, on the 2-core machine).
+option(VIGIL_TEST_PER_BINARY "One ctest test per test executable instead of per GoogleTest case"
+       ${CMAKE_CROSSCOMPILING})
 file(GLOB VIGIL_UNIT_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/unit/test_*.cpp)
-# The tests the ThreadSanitizer build runs (labels rtos and threads): one
+# The tests the ThreadSanitizer build runs (labels rtos, rtos_timing, threads): one
 # target to build them all, `cmake --build --preset tsan --target vigil_thread_tests`.
 add_custom_target(vigil_thread_tests)
+# The pure-computation tests that the cross build runs under qemu-user
+# (labels dsp and rtos, docs/cross-build.md): one target to build them all,
+# `cmake --build --preset cross-aarch64 --target vigil_cross_tests`.
+add_custom_target(vigil_cross_tests)
+# Labels (one per test: gtest_discover_tests flattens a list of them):
+#   dsp          includes nothing of Vigil but dsp headers and the support
+#                headers below; links vigil_dsp (and opencv_imgcodecs)
+#   rtos         the real-time primitives' queues and buffers (no timing)
+#   rtos_timing  the real-time tasks: clocks, priorities, periods
+#   threads      the firmware's tasks on threads
+#   unit         everything else (app, drivers, simulation, command line)
+# The ThreadSanitizer build runs rtos, rtos_timing and threads.
+set(VIGIL_DSP_TEST_INCLUDES "vigil/dsp/[^\"]+|allocation_counter.hpp|anomaly_scenes.hpp|synthetic_mirror.hpp|test_data.hpp")
 foreach(test_source IN LISTS VIGIL_UNIT_TESTS)
   get_filename_component(test_name ${test_source} NAME_WE)
   if(test_name MATCHES "^test_(rtos|threaded)_")
@@ -25,12 +43,35 @@ foreach(test_source IN LISTS VIGIL_UNIT_TESTS)
   endif()
   add_executable(${test_name} ${test_source})
   set(test_label unit)
+  set(test_is_dsp OFF)
+  if(NOT test_name MATCHES "^test_(rtos|threaded)_")
+    file(STRINGS ${test_source} test_includes REGEX "^#include \"")
+    # A new include may move the test out of dsp: configure again then.
+    set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS ${test_source})
+    set(test_is_dsp ON)
+    foreach(include_line IN LISTS test_includes)
+      if(NOT include_line MATCHES "^#include \"(${VIGIL_DSP_TEST_INCLUDES})\"")
+        set(test_is_dsp OFF)
+      endif()
+    endforeach()
+  endif()
   if(test_name MATCHES "^test_rtos_")
     # The real-time primitives know nothing of the robot: their tests link
     # rtos_shim alone, so the ThreadSanitizer build (preset tsan) need not
     # build OpenCV-linked code or the vigil binary to run them.
     target_link_libraries(${test_name} PRIVATE vigil_rtos_shim vigil_test_support GTest::gtest GTest::gtest_main)
-    set(test_label rtos)  # one label: gtest_discover_tests flattens a list of them
+    if(test_name STREQUAL "test_rtos_queues")
+      set(test_label rtos)
+      add_dependencies(vigil_cross_tests ${test_name})
+    else()
+      set(test_label rtos_timing)
+    endif()
+  elseif(test_is_dsp)
+    # opencv_imgcodecs: the support headers read the test images.
+    target_link_libraries(${test_name} PRIVATE vigil_dsp opencv_imgcodecs vigil_test_support GTest::gtest
+                                               GTest::gtest_main)
+    set(test_label dsp)
+    add_dependencies(vigil_cross_tests ${test_name})
   else()
     target_link_libraries(${test_name} PRIVATE vigil_app vigil_test_support GTest::gtest GTest::gtest_main)
     add_dependencies(${test_name} vigil)
@@ -40,8 +81,14 @@ foreach(test_source IN LISTS VIGIL_UNIT_TESTS)
     endif()
   endif()
   vigil_target_warnings(${test_name})
-  gtest_discover_tests(${test_name} DISCOVERY_MODE PRE_TEST
-                       PROPERTIES LABELS ${test_label} ENVIRONMENT "VIGIL_TEST_TMP=${CMAKE_CURRENT_BINARY_DIR}/tmp")
+  if(VIGIL_TEST_PER_BINARY)
+    add_test(NAME ${test_name} COMMAND ${test_name})
+    set_tests_properties(${test_name} PROPERTIES LABELS ${test_label}
+                         ENVIRONMENT "VIGIL_TEST_TMP=${CMAKE_CURRENT_BINARY_DIR}/tmp")
+  else()
+    gtest_discover_tests(${test_name} DISCOVERY_MODE PRE_TEST
+                         PROPERTIES LABELS ${test_label} ENVIRONMENT "VIGIL_TEST_TMP=${CMAKE_CURRENT_BINARY_DIR}/tmp")
+  endif()
 endforeach()
 
 add_subdirectory(kernel)

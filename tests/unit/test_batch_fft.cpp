@@ -27,16 +27,20 @@ using vigil::dsp::BatchRealFft;
 using vigil::dsp::RealFft;
 
 // Direct O(n^2) DFT in double: X[k] = sum_t x[t] e^{-2 pi i k t / n}, k <= n/2.
+// The n roots of unity once, then indexed by k t mod n (which keeps the angle
+// exact for large n): the same values as cos/sin per term, without n^2 of
+// them (under qemu-user the n = 1024, 64-row cases took 30 s each).
 std::vector<std::complex<double>> directDft(const float* x, int n) {
-  std::vector<std::complex<double>> out(static_cast<std::size_t>(n / 2 + 1));
+  const auto un = static_cast<std::size_t>(n);
+  std::vector<std::complex<double>> root(un);
+  for (std::size_t j = 0; j < un; ++j) {
+    const double a = -2.0 * std::numbers::pi * static_cast<double>(j) / static_cast<double>(n);
+    root[j] = std::complex<double>(std::cos(a), std::sin(a));
+  }
+  std::vector<std::complex<double>> out(un / 2 + 1);
   for (std::size_t k = 0; k < out.size(); ++k) {
     std::complex<double> acc{0.0, 0.0};
-    for (int t = 0; t < n; ++t) {
-      // k t reduced mod n keeps the angle exact for large n.
-      const auto kt = static_cast<double>((k * static_cast<std::size_t>(t)) % static_cast<std::size_t>(n));
-      const double a = -2.0 * std::numbers::pi * kt / static_cast<double>(n);
-      acc += static_cast<double>(x[t]) * std::complex<double>(std::cos(a), std::sin(a));
-    }
+    for (std::size_t t = 0; t < un; ++t) acc += static_cast<double>(x[t]) * root[(k * t) % un];
     out[k] = acc;
   }
   return out;
