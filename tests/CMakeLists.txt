@@ -15,8 +15,8 @@ target_compile_definitions(vigil_test_support INTERFACE
 
 # One executable per area: tests/unit/test_<area>.cpp; one ctest test per
 # GoogleTest case, or per executable with VIGIL_TEST_PER_BINARY (the default
-# in a cross build: under qemu-user the dsp and rtos tests took 822 s of test
-# time as 331 processes and 369 s as 19, on the 2-core machine).
+# in a cross build: under qemu-user the dsp and rtos cases took 822 s of
+# test time as 331 processes, 369 s as 19; docs/cross-build.md).
 option(VIGIL_TEST_PER_BINARY "One ctest test per test executable instead of per GoogleTest case"
        ${CMAKE_CROSSCOMPILING})
 file(GLOB VIGIL_UNIT_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/unit/test_*.cpp)
