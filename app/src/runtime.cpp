@@ -95,6 +95,10 @@ std::function<void(TimeNs)> safetyBody(Firmware& fw, const RunOptions& options) 
   return [&fw, &options](TimeNs release) {
     if (options.around_safety) options.around_safety(true);
     fw.safety(release);
+    // Fed by the safety task itself, after its checks: the watchdog then
+    // proves that the task which stops the robot still runs (a deadlock or
+    // a higher task hogging the CPU starves it, systemd restarts us).
+    if (options.notifier != nullptr) options.notifier->feedWatchdog();
     if (options.around_safety) options.around_safety(false);
   };
 }
@@ -148,6 +152,7 @@ Expected<RunReport> runLockstep(const RobotConfig& config, const RunOptions& opt
   const TimeNs end_ns = options.duration_s > 0.0 ? static_cast<TimeNs>(options.duration_s * 1e9) : 0;
   std::optional<TimeNs> done_at;
   std::string why = "duration reached";
+  if (options.notifier != nullptr) options.notifier->ready();
   for (;;) {
     scheduler.runUntil(clock.now() + 100'000'000);
     if (stopRequested(options)) {
@@ -161,6 +166,7 @@ Expected<RunReport> runLockstep(const RobotConfig& config, const RunOptions& opt
       break;
     }
   }
+  if (options.notifier != nullptr) options.notifier->stopping();
   fw.io(clock.now());  // what is pending goes to the log first
   shutDown(fw, devices, clock.now(), why);
 
@@ -271,6 +277,9 @@ Expected<RunReport> runRealtime(const RobotConfig& config, const RunOptions& opt
       fell_back_noted = true;
     }
   for (const auto& note : report.notes) spdlog::warn("{}", note);
+  // Every task runs: start-up is over for the service manager (its
+  // watchdog is armed from here on).
+  if (options.notifier != nullptr) options.notifier->ready();
 
   const TimeNs start = clock.now();
   std::optional<TimeNs> done_at;
@@ -289,6 +298,7 @@ Expected<RunReport> runRealtime(const RobotConfig& config, const RunOptions& opt
       break;
     }
   }
+  if (options.notifier != nullptr) options.notifier->stopping();
   // Highest first: control stops commanding before the others go.
   for (auto& p : periodic) p->requestStop();
   anomaly->requestStop();

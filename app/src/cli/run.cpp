@@ -4,6 +4,9 @@
 //
 // SIGINT / SIGTERM stop it in order: tasks end their cycle, the base gets a
 // zero command, lamps and siren go off, the event log is closed.
+//
+// Started by systemd (vigil.service, Type=notify, $NOTIFY_SOCKET set): it
+// says READY=1 once the tasks run and the safety task feeds WatchdogSec.
 #include <atomic>
 #include <csignal>
 #include <fstream>
@@ -75,9 +78,15 @@ int runCli(const RunCliOptions& opt) {
   spdlog::set_level(spdlog::level::info);  // transitions, faults, counters: the robot's log
   std::signal(SIGINT, onStopSignal);
   std::signal(SIGTERM, onStopSignal);
+  rtos::ServiceNotifier notifier = rtos::ServiceNotifier::fromEnvironment();
+  if (!notifier.message().empty()) spdlog::warn("service manager: {}", notifier.message());
+  if (notifier.watchdogEnabled())
+    spdlog::info("service manager: watchdog every {} ms, fed by the safety task",
+                 notifier.watchdogIntervalNs() / 1'000'000);
   RunOptions run;
   run.duration_s = opt.duration_s;
   run.stop = &g_stop;
+  run.notifier = &notifier;
   auto report = runFirmware(*config, run);
   if (!report) return badInput(kName, report.error().message);
   const RunReport& r = *report;

@@ -10,6 +10,9 @@
 // simulation only): the same bodies in the deterministic scheduler, as fast
 // as the computer allows.
 //
+// Under systemd (RunOptions::notifier): READY=1 when the tasks run, the
+// watchdog fed by the safety task, STOPPING=1 when the stop begins.
+//
 // Stop: when the duration is over, when `stop` becomes true (SIGINT /
 // SIGTERM in `vigil run`) or when the simulated operator is done. Then the
 // tasks end their cycle, the base gets a zero command, lamps and siren go
@@ -24,6 +27,7 @@
 #include "vigil/app/mission.hpp"
 #include "vigil/app/robot_config.hpp"
 #include "vigil/dsp/expected.hpp"
+#include "vigil/rtos/service_notify.hpp"
 #include "vigil/rtos/task_stats.hpp"
 
 namespace vigil::app {
@@ -39,6 +43,11 @@ struct RunOptions {
   // (heap allocations). Must not block.
   std::function<void(bool before)> around_control;
   std::function<void(bool before)> around_safety;
+  // The service manager (vigil.service, Type=notify): READY=1 once every
+  // task runs, WATCHDOG=1 from the safety task's body (inside the
+  // around_safety window, so the allocation count covers it), STOPPING=1
+  // when the stop begins. Null, or disabled outside systemd: nothing sent.
+  rtos::ServiceNotifier* notifier = nullptr;
 };
 
 struct TaskReport {
