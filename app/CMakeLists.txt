@@ -17,3 +17,7 @@ vigil_target_warnings(vigil_app)
 add_executable(vigil ${CMAKE_CURRENT_SOURCE_DIR}/src/main.cpp)
 target_link_libraries(vigil PRIVATE vigil_app)
 vigil_target_warnings(vigil)
+# Every symbol bound at start, the GOT then read-only: a real-time task's
+# first call into a shared library does not run the lazy resolver (its lock,
+# its page faults) in a cycle, and lintian's hardening-no-bindnow is met.
+target_link_options(vigil PRIVATE LINKER:-z,relro LINKER:-z,now)
