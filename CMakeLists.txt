@@ -43,6 +43,8 @@ add_subdirectory(rtos_shim)
 add_subdirectory(dsp)
 add_subdirectory(drivers)
 add_subdirectory(app)
+# The .deb for the robot (make package): install rules and CPack.
+include(VigilPackaging)
 
 if(VIGIL_BUILD_TESTS)
   enable_testing()

@@ -2,7 +2,8 @@
 #   make demo   install what is missing, build, run the main job
 #   make test   install what is missing, build, run all tests
 #   make bench  run the benchmarks, JSON into build/bench/
-.PHONY: all deps demo test test-dev test-release test-tsan test-fuzz test-kernel bench sim-eval anomaly-eval realtime-check release dev format tidy clean
+#   make package  the .deb for the robot (docs/packaging.md)
+.PHONY: all deps demo test test-dev test-release test-tsan test-fuzz test-kernel test-package package lint-package bench sim-eval anomaly-eval realtime-check release dev format tidy clean
 
 JOBS ?= $(shell nproc)
 CTEST_ARGS ?= --output-on-failure -j$(JOBS)
@@ -50,6 +51,26 @@ test-kernel: deps build/release/build.ninja
 	cmake --build --preset release -j$(JOBS) --target vigil_kernel_tests
 	ctest --test-dir build/release -L kernel $(CTEST_ARGS)
 	@$(KERNEL_SKIP_REASONS)
+
+# The Debian package of each build in PACKAGE_PRESETS (each a target here
+# and a CMake preset), made by cpack into build/<preset>/package/; the
+# paths printed. With the cross build (make cross-aarch64) PACKAGE_PRESETS
+# = "release cross-aarch64" gives the amd64 and the arm64 package.
+PACKAGE_PRESETS ?= release
+package: $(PACKAGE_PRESETS)
+	@for p in $(PACKAGE_PRESETS); do \
+	  (cd build/$$p && cpack -G DEB >cpack.log 2>&1) || { cat build/$$p/cpack.log; exit 1; }; \
+	  sed -n 's/^CPack: - package: \(.*\.deb\) generated\.$$/\1/p' build/$$p/cpack.log; \
+	done
+
+# lintian on the packages (findings and the reasons for those left:
+# docs/packaging.md).
+lint-package: package
+	lintian --info $(foreach p,$(PACKAGE_PRESETS),build/$(p)/package/vigil_*.deb)
+
+# Only the package tests: the unit's exposure, the install into a throwaway root.
+test-package: release
+	ctest --test-dir build/release -L package $(CTEST_ARGS)
 
 build/tsan/build.ninja: CMakeLists.txt CMakePresets.json | deps
 	cmake --preset tsan
