@@ -45,6 +45,7 @@ foreach(test_source IN LISTS VIGIL_UNIT_TESTS)
 endforeach()
 
 add_subdirectory(kernel)
+add_subdirectory(package)
 # The fuzzers need clang's libFuzzer: only in a clang build that asks for them.
 option(VIGIL_BUILD_FUZZERS "Build the libFuzzer targets in tests/fuzz (clang)" OFF)
 if(VIGIL_BUILD_FUZZERS)
