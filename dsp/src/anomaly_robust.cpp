@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <array>
+#include <bit>
 #include <cmath>
 #include <cstdint>
 #include <cstdlib>
@@ -15,46 +16,169 @@ namespace vigil::dsp {
 
 namespace {
 
-// BT.601 luma in 8-bit fixed point; a hand loop because cv::cvtColor's
-// parallel_for_ allocates its context on every call.
-void toGrey(const cv::Mat& image, cv::Mat& grey) {
-  grey.create(image.size(), CV_8UC1);
+// Channel c of row y of an image split into planes (splitPlanes): rows
+// c * height + y of a single-channel Mat.
+const std::uint8_t* planeRow(const cv::Mat& planes, int height, int c, int y) {
+  return planes.ptr<std::uint8_t>(c * height + y);
+}
+
+// The colour image as three 8-bit planes (rows c * height + y), or the grey
+// image as it is. Every per-pixel colour loop below then reads unit-stride
+// rows and vectorises; the interleaved 3-byte pixels (stride-3 byte loads)
+// do not on SSE2 (-fopt-info-vec: "relevant stmt not supported").
+void splitPlanes(const cv::Mat& image, cv::Mat& planes) {
   if (image.channels() == 1) {
-    image.copyTo(grey);
+    image.copyTo(planes);
     return;
   }
+  planes.create(3 * image.rows, image.cols, CV_8UC1);
   for (int y = 0; y < image.rows; ++y) {
     const auto* in = image.ptr<std::uint8_t>(y);
-    auto* out = grey.ptr<std::uint8_t>(y);
-    for (int x = 0; x < image.cols; ++x)
-      out[x] =
-          static_cast<std::uint8_t>((29 * in[3 * x] + 150 * in[3 * x + 1] + 77 * in[3 * x + 2] + 128) >> 8);
+    auto* p0 = planes.ptr<std::uint8_t>(y);
+    auto* p1 = planes.ptr<std::uint8_t>(image.rows + y);
+    auto* p2 = planes.ptr<std::uint8_t>(2 * image.rows + y);
+    for (int x = 0; x < image.cols; ++x) {
+      p0[x] = in[3 * x];
+      p1[x] = in[3 * x + 1];
+      p2[x] = in[3 * x + 2];
+    }
   }
 }
 
-// Chromaticity (B, G, R) / (B + G + R) per pixel of a colour image, or
-// kNoChroma where B + G + R < min_sum (the chromaticity of dark pixels is
-// noise): the neighbourhood chroma test's lookup.
-const std::array<float, 766> kInverse = [] {  // 1 / (R+G+B), no division per pixel
-  std::array<float, 766> t{};
-  for (std::size_t v = 1; v < t.size(); ++v) t[v] = 1.0f / static_cast<float>(v);
-  return t;
-}();
+// BT.601 luma in 8-bit fixed point from the planes; a hand loop because
+// cv::cvtColor's parallel_for_ allocates its context on every call.
+void toGrey(const cv::Mat& planes, int channels, cv::Mat& grey) {
+  const int h = planes.rows / channels;
+  grey.create(h, planes.cols, CV_8UC1);
+  if (channels == 1) {
+    planes.copyTo(grey);
+    return;
+  }
+  for (int y = 0; y < h; ++y) {
+    const std::uint8_t* b = planeRow(planes, h, 0, y);
+    const std::uint8_t* g = planeRow(planes, h, 1, y);
+    const std::uint8_t* r = planeRow(planes, h, 2, y);
+    auto* out = grey.ptr<std::uint8_t>(y);
+    const int w = planes.cols;  // a local bound: the byte stores could alias the Mat's fields
+    for (int x = 0; x < w; ++x)
+      out[x] = static_cast<std::uint8_t>((29 * b[x] + 150 * g[x] + 77 * r[x] + 128) >> 8);
+  }
+}
+
+// c ? a : b on the bits: a select the vectoriser takes. A ternary on floats
+// becomes a branch around a trapping operation (the product, the quotient)
+// that GCC will not if-convert under -ftrapping-math ("control flow in
+// loop").
+inline float pick(bool c, float a, float b) {
+  const std::uint32_t m = 0U - static_cast<std::uint32_t>(c);
+  return std::bit_cast<float>((std::bit_cast<std::uint32_t>(a) & m) | (std::bit_cast<std::uint32_t>(b) & ~m));
+}
+
+// Chromaticity (B, G, R) / (B + G + R) per pixel of a colour image, as three
+// float planes (rows c * height + y), or kNoChroma where B + G + R < min_sum
+// (the chromaticity of dark pixels is noise): the neighbourhood chroma
+// test's lookup. 1 / sum is the same float quotient the former per-level
+// table held; computed, it vectorises.
 constexpr float kNoChroma = 100.0f;  // any L1 distance to it exceeds the largest real one, 2
-void toChroma(const cv::Mat& image, int min_sum, cv::Mat& chroma) {
-  chroma.create(image.size(), CV_32FC3);
-  for (int y = 0; y < image.rows; ++y) {
-    const auto* in = image.ptr<std::uint8_t>(y);
-    auto* out = chroma.ptr<float>(y);
-    for (int x = 0; x < 3 * image.cols; x += 3) {
-      const int sum = in[x] + in[x + 1] + in[x + 2];
-      if (sum < min_sum || sum == 0) {
-        out[x] = out[x + 1] = out[x + 2] = kNoChroma;
-        continue;
-      }
-      const float inv = kInverse[static_cast<std::size_t>(sum)];
-      for (int c = 0; c < 3; ++c) out[x + c] = static_cast<float>(in[x + c]) * inv;
-    }
+// The row kernels below take __restrict pointers: without them GCC cannot
+// tell the float stores from the byte loads (bytes alias anything) and
+// leaves the loops scalar ("no vectype for stmt").
+void chromaRow(const std::uint8_t* __restrict p0, const std::uint8_t* __restrict p1,
+               const std::uint8_t* __restrict p2, int min_sum, int w, float* __restrict o0,
+               float* __restrict o1, float* __restrict o2) {
+  for (int x = 0; x < w; ++x) {
+    const int sum = p0[x] + p1[x] + p2[x];
+    const bool dark = (sum < min_sum) | (sum == 0);
+    const float inv = 1.0f / static_cast<float>(sum + (sum == 0 ? 1 : 0));  // sum 0 is dark: any value
+    o0[x] = pick(dark, kNoChroma, static_cast<float>(p0[x]) * inv);
+    o1[x] = pick(dark, kNoChroma, static_cast<float>(p1[x]) * inv);
+    o2[x] = pick(dark, kNoChroma, static_cast<float>(p2[x]) * inv);
+  }
+}
+void toChroma(const cv::Mat& planes, int min_sum, cv::Mat& chroma) {
+  const int h = planes.rows / 3;
+  chroma.create(planes.rows, planes.cols, CV_32FC1);
+  for (int y = 0; y < h; ++y)
+    chromaRow(planeRow(planes, h, 0, y), planeRow(planes, h, 1, y), planeRow(planes, h, 2, y), min_sum,
+              planes.cols, chroma.ptr<float>(y), chroma.ptr<float>(h + y), chroma.ptr<float>(2 * h + y));
+}
+
+// dst[x] = src[partner[x]]: the live side in reference order.
+void gatherRow(const float* __restrict src, const std::int32_t* __restrict partner, int w,
+               float* __restrict dst) {
+  for (int x = 0; x < w; ++x) dst[x] = src[partner[x]];
+}
+void gatherRow(const std::uint8_t* __restrict src, const std::int32_t* __restrict partner, int w,
+               float* __restrict dst) {
+  for (int x = 0; x < w; ++x) dst[x] = static_cast<float>(src[partner[x]]);
+}
+
+void structureRow(const float* __restrict zr, const float* __restrict zl, float inv_structure, int w,
+                  float* __restrict s) {
+  for (int x = 0; x < w; ++x) s[x] = std::abs(zr[x] - zl[x]) * inv_structure;
+}
+
+// The live pixel's chromaticity (b) against the nearest of the reference's
+// at its partner (m) and just above (u) and below (d).
+void chromaSearchRow(const float* __restrict u0, const float* __restrict u1, const float* __restrict u2,
+                     const float* __restrict m0, const float* __restrict m1, const float* __restrict m2,
+                     const float* __restrict d0, const float* __restrict d1, const float* __restrict d2,
+                     const float* __restrict b0, const float* __restrict b1, const float* __restrict b2,
+                     float inv_chroma, int w, float* __restrict s) {
+  for (int x = 0; x < w; ++x) {
+    float best = kNoChroma;
+    best = std::min(best, std::abs(u0[x] - b0[x]) + std::abs(u1[x] - b1[x]) + std::abs(u2[x] - b2[x]));
+    best = std::min(best, std::abs(m0[x] - b0[x]) + std::abs(m1[x] - b1[x]) + std::abs(m2[x] - b2[x]));
+    best = std::min(best, std::abs(d0[x] - b0[x]) + std::abs(d1[x] - b1[x]) + std::abs(d2[x] - b2[x]));
+    s[x] = pick((b0[x] < kNoChroma) & (best <= 2.0f), s[x] + best * inv_chroma, s[x]);
+  }
+}
+
+// The partner's chromaticity alone, from the bytes (a: reference, b: live).
+void chromaPartnerRow(const std::uint8_t* __restrict a0, const std::uint8_t* __restrict a1,
+                      const std::uint8_t* __restrict a2, const float* __restrict b0,
+                      const float* __restrict b1, const float* __restrict b2, int min_sum, float inv_chroma,
+                      int w, float* __restrict s) {
+  for (int x = 0; x < w; ++x) {
+    const int sum_a = a0[x] + a1[x] + a2[x];
+    const int sum_b = static_cast<int>(b0[x] + b1[x] + b2[x]);  // small integers: exact
+    // Chromaticities c / sum: a global or smooth gain cancels.
+    const float ia = 1.0f / static_cast<float>(sum_a);
+    const float ib = 1.0f / static_cast<float>(sum_b);
+    float chroma = 0.0f;
+    chroma += std::abs(static_cast<float>(a0[x]) * ia - b0[x] * ib);
+    chroma += std::abs(static_cast<float>(a1[x]) * ia - b1[x] * ib);
+    chroma += std::abs(static_cast<float>(a2[x]) * ia - b2[x] * ib);
+    s[x] = pick((sum_a >= min_sum) & (sum_b >= min_sum), s[x] + chroma * inv_chroma, s[x]);
+  }
+}
+
+void brightnessRow(const float* __restrict lr, const float* __restrict gn, float inv_brightness, int w,
+                   float* __restrict s) {
+  for (int x = 0; x < w; ++x) s[x] += std::abs(lr[x] - gn[x]) * inv_brightness;
+}
+
+// The Manhattan RGB distance of reference (a) and live (b) with the live
+// pixel times k = e^-G, / the threshold.
+void colourRow(const std::uint8_t* __restrict a0, const std::uint8_t* __restrict a1,
+               const std::uint8_t* __restrict a2, const float* __restrict b0, const float* __restrict b1,
+               const float* __restrict b2, const float* __restrict k, float inv_colour, int w,
+               float* __restrict dst) {
+  for (int x = 0; x < w; ++x) {
+    float dist = 0.0f;
+    dist += std::abs(static_cast<float>(a0[x]) - k[x] * b0[x]);
+    dist += std::abs(static_cast<float>(a1[x]) - k[x] * b1[x]);
+    dist += std::abs(static_cast<float>(a2[x]) - k[x] * b2[x]);
+    dst[x] = dist * inv_colour;
+  }
+}
+void colourRow(const std::uint8_t* __restrict a0, const float* __restrict b0, const float* __restrict k,
+               float inv_colour, int w, float* __restrict dst) {
+  for (int x = 0; x < w; ++x) {
+    float dist = 0.0f;
+    dist += std::abs(static_cast<float>(a0[x]) - k[x] * b0[x]);
+    dist *= 3.0f;  // grey counts its one channel three times
+    dst[x] = dist * inv_colour;
   }
 }
 
@@ -66,20 +190,25 @@ const std::array<float, 256> kLogOffset = [] {
   return t;
 }();
 
+}  // namespace
+
 // Per matched pair (reference x, live x - d): the change score of the live
 // pixel, 0 where the live pixel has no partner (occlusions are ignored, as
-// in §4.2).
+// in §4.2). In three steps per row so that the arithmetic vectorises: the
+// live side gathered into reference order (dst[x] = src[x - d[x]]), the
+// scores computed over whole rows, one pass per term, then scattered back to
+// the live pixels. Each score is the same float expression, evaluated in the
+// same order, as when it was one scalar loop (the masks are bit-identical).
 template <int C>
-void scorePairs(const cv::Mat& reference, const cv::Mat& live, const cv::Mat& z_ref, const cv::Mat& z_live,
-                const cv::Mat& log_ratio, const cv::Mat& gain, const cv::Mat& gain_k, const cv::Mat& disparity,
-                const cv::Mat& occluded, const RobustAnomalyParams& params, const cv::Mat& chroma_ref,
-                const cv::Mat& chroma_live, cv::Mat& pair_score, cv::Mat& pair_colour, cv::Mat& evidence) {
+void RobustStereoDetector::scorePairs(const cv::Mat& reference_planes) {
+  const RobustAnomalyParams& params = params_;
   const float inv_structure = static_cast<float>(1.0 / params.structure_threshold);
   const bool use_chroma = C == 3 && params.chroma_threshold > 0.0;
   const float inv_chroma = use_chroma ? static_cast<float>(1.0 / params.chroma_threshold) : 0.0f;
   const int min_sum = params.chroma_min_sum;
   const bool chroma_search = use_chroma && params.chroma_neighbourhood;
-  const int h = reference.rows;
+  const int h = z_ref_.rows;
+  const int w = z_ref_.cols;
   const bool use_brightness = params.brightness_threshold > 0.0;
   const float inv_brightness = use_brightness ? static_cast<float>(1.0 / params.brightness_threshold) : 0.0f;
   const bool use_colour = params.colour_threshold > 0.0;
@@ -87,88 +216,102 @@ void scorePairs(const cv::Mat& reference, const cv::Mat& live, const cv::Mat& z_
   // With hysteresis the colour test only grows blobs (pair_colour); the
   // seeds stay structure and chromaticity, which a lamp's pool keeps.
   const bool colour_grows = use_colour && params.seed_threshold > 0.0;
-  const int w = reference.cols;
-  for (int y = 0; y < reference.rows; ++y) {
-    const auto* ref = reference.ptr<std::uint8_t>(y);
-    const auto* liv = live.ptr<std::uint8_t>(y);
-    const auto* zr = z_ref.ptr<float>(y);
-    const auto* zl = z_live.ptr<float>(y);
-    const auto* lr = log_ratio.ptr<float>(y);
-    const auto* gn = gain.ptr<float>(y);
-    const auto* gk = use_colour ? gain_k.ptr<float>(y) : nullptr;
-    const auto* d = disparity.ptr<std::int16_t>(y);
-    const auto* occ = occluded.ptr<std::uint8_t>(y);
-    auto* out = pair_score.ptr<float>(y);
-    auto* col = colour_grows ? pair_colour.ptr<float>(y) : nullptr;
-    auto* ev = evidence.ptr<std::uint8_t>(y);
+  // The live bytes are gathered for the colour test and for the partner-only
+  // chromaticity; the evidence needs its own copy of the score when a later
+  // term changes it.
+  const bool live_bytes = use_colour || (use_chroma && !chroma_search);
+  const bool separate_evidence = use_brightness || (use_colour && !colour_grows);
+  const auto wz = static_cast<std::size_t>(w);
+  float* slot[kPairSlots];
+  for (int i = 0; i < kPairSlots; ++i) slot[i] = pair_rows_.data() + static_cast<std::size_t>(i) * wz;
+  float* const s = slot[kSlotScore];
+  float* const ev_score = separate_evidence ? slot[kSlotEvidence] : s;
+  float* const colour = slot[kSlotColour];
+  std::int32_t* const partner = partner_.data();
+  for (int y = 0; y < h; ++y) {
+    const auto* zr = z_ref_.ptr<float>(y);
+    const auto* d = disparity_.ptr<std::int16_t>(y);
+    const auto* occ = occluded_.ptr<std::uint8_t>(y);
+    // 1. The live pixel of each reference pixel (itself where occluded: a
+    // safe index, whose scores are computed and dropped).
+    for (int x = 0; x < w; ++x) partner[x] = occ[x] != 0 ? x : x - d[x];
+    gatherRow(z_live_.ptr<float>(y), partner, w, slot[kSlotZ]);
+    if (chroma_search)
+      for (int c = 0; c < 3; ++c)
+        gatherRow(chroma_live_.ptr<float>(c * h + y), partner, w, slot[kSlotChroma + c]);
+    if (live_bytes)
+      for (int c = 0; c < C; ++c) gatherRow(planeRow(planes_live_, h, c, y), partner, w, slot[kSlotLive + c]);
+    if (use_colour) gatherRow(gain_k_.ptr<float>(y), partner, w, slot[kSlotGainK]);
+    if (use_brightness) {
+      gatherRow(log_ratio_.ptr<float>(y), partner, w, slot[kSlotLogRatio]);
+      gatherRow(gain_.ptr<float>(y), partner, w, slot[kSlotGain]);
+    }
+
+    // 2. The terms, whole rows at a time.
+    structureRow(zr, slot[kSlotZ], inv_structure, w, s);
+    const float* b0 = slot[kSlotChroma];
+    const float* b1 = slot[kSlotChroma + 1];
+    const float* b2 = slot[kSlotChroma + 2];
+    if (chroma_search) {
+      // The live pixel's chromaticity against the nearest of its partner's
+      // and the two above and below: the DP aligns the rows only, and the
+      // floor near the robot moves vertically too when the robot is off the
+      // taught path; a patterned carpet then changes colour pixel by pixel
+      // while an object's colour is near none of the reference's. (The
+      // 3 x 3 neighbourhood was slower and found less: lab total 0.62
+      // against 0.56.) At the first and last row a neighbour row repeats
+      // the partner's: the minimum is the same.
+      auto ref = [&](int c, int row) { return chroma_ref_.ptr<float>(c * h + row); };
+      const int up = std::max(0, y - 1);
+      const int down = std::min(h - 1, y + 1);
+      chromaSearchRow(ref(0, up), ref(1, up), ref(2, up), ref(0, y), ref(1, y), ref(2, y), ref(0, down),
+                      ref(1, down), ref(2, down), b0, b1, b2, inv_chroma, w, s);
+    } else if (use_chroma) {
+      chromaPartnerRow(planeRow(reference_planes, h, 0, y), planeRow(reference_planes, h, 1, y),
+                       planeRow(reference_planes, h, 2, y), slot[kSlotLive], slot[kSlotLive + 1],
+                       slot[kSlotLive + 2], min_sum, inv_chroma, w, s);
+    }
+    // Evidence: structure or colour changed by themselves. A lamp's pool
+    // dims a wall and keeps its texture and colour; an object replaces
+    // them, at least along its outline (clean() keeps a blob only with
+    // enough evidence in it).
+    if (separate_evidence) std::copy_n(s, w, ev_score);
+    if (use_brightness) brightnessRow(slot[kSlotLogRatio], slot[kSlotGain], inv_brightness, w, s);
+    if (use_colour) {
+      // The dense method's Manhattan RGB test (§4.2) after taking the
+      // lighting out: live / g ~ reference where only the light changed.
+      // k = e^-G, interpolated between the cells' (no exp per pixel).
+      // Without hysteresis the colour test alone decides the change;
+      // structure and chromaticity are then only the evidence clean() asks
+      // of a blob (measured: their partial scores added to it doubled the
+      // false positives in the lab).
+      float* dst = colour_grows ? colour : s;
+      if constexpr (C == 3)
+        colourRow(planeRow(reference_planes, h, 0, y), planeRow(reference_planes, h, 1, y),
+                  planeRow(reference_planes, h, 2, y), slot[kSlotLive], slot[kSlotLive + 1],
+                  slot[kSlotLive + 2], slot[kSlotGainK], inv_colour, w, dst);
+      else
+        colourRow(planeRow(reference_planes, h, 0, y), slot[kSlotLive], slot[kSlotGainK], inv_colour, w, dst);
+    }
+
+    // 3. Back to the live pixels; those without a partner score 0.
+    auto* out = pair_score_.ptr<float>(y);
+    auto* col = colour_grows ? pair_colour_.ptr<float>(y) : nullptr;
+    auto* ev = evidence_.ptr<std::uint8_t>(y);
     std::fill(ev, ev + w, std::uint8_t{0});
     std::fill(out, out + w, 0.0f);  // not Mat::setTo: it allocates a scalar buffer per call
     if (col != nullptr) std::fill(col, col + w, 0.0f);
     for (int x = 0; x < w; ++x) {
       if (occ[x] != 0) continue;
-      const int xl = x - d[x];
-      float s = std::abs(zr[x] - zl[xl]) * inv_structure;
-      if (chroma_search) {
-        // The live pixel's chromaticity against the nearest of its
-        // partner's and the two above and below: the DP aligns the rows
-        // only, and the floor near the robot moves vertically too when the
-        // robot is off the taught path; a patterned carpet then changes
-        // colour pixel by pixel while an object's colour is near none of the
-        // reference's. (The 3 x 3 neighbourhood was slower and found less:
-        // lab total 0.62 against 0.56.)
-        const float* b = chroma_live.ptr<float>(y) + 3 * xl;
-        if (b[0] < kNoChroma) {
-          float best = kNoChroma;
-          for (int yy = std::max(0, y - 1); yy <= std::min(h - 1, y + 1); ++yy) {
-            const float* a = chroma_ref.ptr<float>(yy) + 3 * x;
-            best = std::min(best, std::abs(a[0] - b[0]) + std::abs(a[1] - b[1]) + std::abs(a[2] - b[2]));
-          }
-          if (best <= 2.0f) s += best * inv_chroma;
-        }
-      } else if (use_chroma) {
-        const std::uint8_t* a = ref + 3 * x;
-        const std::uint8_t* b = liv + 3 * xl;
-        const int sum_a = a[0] + a[1] + a[2];
-        const int sum_b = b[0] + b[1] + b[2];
-        if (sum_a >= min_sum && sum_b >= min_sum) {
-          // Chromaticities c / sum: a global or smooth gain cancels.
-          const float ia = 1.0f / static_cast<float>(sum_a);
-          const float ib = 1.0f / static_cast<float>(sum_b);
-          float chroma = 0.0f;
-          for (int c = 0; c < 3; ++c)
-            chroma += std::abs(static_cast<float>(a[c]) * ia - static_cast<float>(b[c]) * ib);
-          s += chroma * inv_chroma;
-        }
-      }
-      // Evidence: structure or colour changed by themselves. A lamp's pool
-      // dims a wall and keeps its texture and colour; an object replaces
-      // them, at least along its outline (clean() keeps a blob only with
-      // enough evidence in it).
-      ev[xl] = s > 1.0f ? 255 : 0;
-      if (use_brightness) s += std::abs(lr[xl] - gn[xl]) * inv_brightness;
-      if (use_colour) {
-        // The dense method's Manhattan RGB test (§4.2) after taking the
-        // lighting out: live / g ~ reference where only the light changed.
-        const float k = gk[xl];  // e^-G, interpolated between the cells' (no exp per pixel)
-        const std::uint8_t* a = ref + C * x;
-        const std::uint8_t* b = liv + C * xl;
-        float dist = 0.0f;
-        for (int c = 0; c < C; ++c) dist += std::abs(static_cast<float>(a[c]) - k * static_cast<float>(b[c]));
-        if constexpr (C == 1) dist *= 3.0f;
-        if (colour_grows) {
-          col[xl] = dist * inv_colour;
-        } else {
-          // Without hysteresis the colour test alone decides the change;
-          // structure and chromaticity are then only the evidence clean()
-          // asks of a blob (measured: their partial scores added to it
-          // doubled the false positives in the lab).
-          s = dist * inv_colour;
-        }
-      }
-      out[xl] = s;
+      const int xl = partner[x];
+      ev[xl] = ev_score[x] > 1.0f ? 255 : 0;
+      out[xl] = s[x];
+      if (col != nullptr) col[xl] = colour[x];
     }
   }
 }
+
+namespace {
 
 // dst = the mean of src (CV_32FC1) over a window x window box cut at the
 // image border (divided by the pixels inside). Running sums; allocation-free
@@ -286,7 +429,8 @@ Expected<RobustStereoDetector> RobustStereoDetector::create(const RobustAnomalyP
     if (size < 1 || size > 127 || size % 2 == 0)
       return makeError(std::string(what) + " must be odd, 1..127, got " + std::to_string(size));
   if (!(params.seed_threshold >= 0.0 && params.seed_threshold <= 100.0))
-    return makeError("seed threshold must be in [0, 100] (0 = off), got " + std::to_string(params.seed_threshold));
+    return makeError("seed threshold must be in [0, 100] (0 = off), got " +
+                     std::to_string(params.seed_threshold));
   if (!(params.grow_threshold > 0.0 && params.grow_threshold <= 100.0) ||
       (params.seed_threshold > 0.0 && params.grow_threshold > params.seed_threshold))
     return makeError("grow threshold must be in (0, 100] and at most the seed threshold, got " +
@@ -333,12 +477,17 @@ void RobustStereoDetector::prepare(const cv::Mat& live, const cv::Mat& reference
   change_.create(live.size(), CV_8UC1);
   combined_.create(live.size(), CV_32FC1);
   combined_colour_.create(live.size(), CV_32FC1);
-  normalise(live, grey_live_, z_live_, z8_live_);
-  if (live.channels() == 3 && params_.chroma_neighbourhood) toChroma(live, params_.chroma_min_sum, chroma_live_);
+  pair_rows_.resize(static_cast<std::size_t>(kPairSlots) * static_cast<std::size_t>(live.cols));
+  partner_.resize(static_cast<std::size_t>(live.cols));
+  normalise(live, planes_live_, grey_live_, z_live_, z8_live_);
+  if (live.channels() == 3 && params_.chroma_neighbourhood)
+    toChroma(planes_live_, params_.chroma_min_sum, chroma_live_);
 }
 
-void RobustStereoDetector::normalise(const cv::Mat& image, cv::Mat& grey, cv::Mat& z, cv::Mat& z8) {
-  toGrey(image, grey);
+void RobustStereoDetector::normalise(const cv::Mat& image, cv::Mat& planes, cv::Mat& grey, cv::Mat& z,
+                                     cv::Mat& z8) {
+  splitPlanes(image, planes);
+  toGrey(planes, image.channels(), grey);
   normaliser_->apply(grey, z);
   z.convertTo(z8, CV_8U, params_.z_scale, 128.0);
 }
@@ -371,7 +520,8 @@ void RobustStereoDetector::estimateGain() {
         const auto* l = log_ratio_.ptr<float>(y);
         for (int x = cx * cell; x < std::min(w, (cx + 1) * cell); ++x) {
           if (std::isnan(l[x])) continue;
-          const int bin = static_cast<int>((std::clamp(l[x], -kGainRange, kGainRange) + kGainRange) * kInvBinWidth);
+          const int bin =
+              static_cast<int>((std::clamp(l[x], -kGainRange, kGainRange) + kGainRange) * kInvBinWidth);
           ++histogram[static_cast<std::size_t>(std::min(bin, kGainBins - 1))];
           ++count;
         }
@@ -454,17 +604,17 @@ void RobustStereoDetector::estimateGain() {
       auto at = [&](int gx, int gy) { return cell_gain_[static_cast<std::size_t>(gy * gw + gx)]; };
       if (out != nullptr)
         out[x] = (1.0f - ty) * ((1.0f - tx) * at(x0, y0) + tx * at(x1, y0)) +
-               ty * ((1.0f - tx) * at(x0, y1) + tx * at(x1, y1));
+                 ty * ((1.0f - tx) * at(x0, y1) + tx * at(x1, y1));
       auto at_k = [&](int gx, int gy) { return cell_gain_k_[static_cast<std::size_t>(gy * gw + gx)]; };
       if (out_k != nullptr)
         out_k[x] = (1.0f - ty) * ((1.0f - tx) * at_k(x0, y0) + tx * at_k(x1, y0)) +
-                 ty * ((1.0f - tx) * at_k(x0, y1) + tx * at_k(x1, y1));
+                   ty * ((1.0f - tx) * at_k(x0, y1) + tx * at_k(x1, y1));
     }
   }
 }
 
 void RobustStereoDetector::changeAgainst(const cv::Mat& live, const cv::Mat& reference, cv::Mat& change) {
-  normalise(reference, grey_ref_, z_ref_, z8_ref_);
+  normalise(reference, planes_ref_, grey_ref_, z_ref_, z8_ref_);
   // Reference as the left image (docs/algorithms.md §6): d per reference
   // pixel, its partner at x - d in the live image.
   stereo_.compute(z8_ref_, z8_live_, disparity_, occluded_);
@@ -486,12 +636,10 @@ void RobustStereoDetector::changeAgainst(const cv::Mat& live, const cv::Mat& ref
     estimateGain();
   }
   if (live.channels() == 3) {
-    if (params_.chroma_neighbourhood) toChroma(reference, params_.chroma_min_sum, chroma_ref_);
-    scorePairs<3>(reference, live, z_ref_, z_live_, log_ratio_, gain_, gain_k_, disparity_, occluded_, params_,
-                  chroma_ref_, chroma_live_, pair_score_, pair_colour_, evidence_);
+    if (params_.chroma_neighbourhood) toChroma(planes_ref_, params_.chroma_min_sum, chroma_ref_);
+    scorePairs<3>(planes_ref_);
   } else {
-    scorePairs<1>(reference, live, z_ref_, z_live_, log_ratio_, gain_, gain_k_, disparity_, occluded_, params_,
-                  chroma_ref_, chroma_live_, pair_score_, pair_colour_, evidence_);
+    scorePairs<1>(planes_ref_);
   }
   boxMean(pair_score_, params_.score_window, column_sum_, score_);
   change.create(live.size(), CV_8UC1);
@@ -510,8 +658,7 @@ void RobustStereoDetector::changeAgainst(const cv::Mat& live, const cv::Mat& ref
     // pair as well trimmed the object's rim but dropped the live pixels the
     // DP left unmatched inside objects (measured: corridor total 0.13 ->
     // 0.20).
-    for (int x = 0; x < live.cols; ++x)
-      out[x] = sc[x] > grow || (cs != nullptr && cs[x] > 1.0f) ? 255 : 0;
+    for (int x = 0; x < live.cols; ++x) out[x] = sc[x] > grow || (cs != nullptr && cs[x] > 1.0f) ? 255 : 0;
   }
 }
 

@@ -175,10 +175,10 @@ class RobustStereoDetector final : public AnomalyDetector {
   cv::Mat z8_ref_;
   cv::Mat grey_live_;
   cv::Mat grey_ref_;
-  cv::Mat log_ratio_;  // CV_32FC1, live coordinates; NaN where unmatched
-  cv::Mat gain_;       // CV_32FC1, the lighting's share of log_ratio_
+  cv::Mat log_ratio_;        // CV_32FC1, live coordinates; NaN where unmatched
+  cv::Mat gain_;             // CV_32FC1, the lighting's share of log_ratio_
   bool reuse_gain_ = false;  // detectBracketed's second reference: gain_ and gain_k_ as they are
-  cv::Mat gain_k_;     // CV_32FC1, e^-G (bilinear between the cells' e^-G)
+  cv::Mat gain_k_;           // CV_32FC1, e^-G (bilinear between the cells' e^-G)
   std::vector<float> cell_values_;
   std::vector<float> cell_median_;
   std::vector<float> cell_gain_;
@@ -190,10 +190,28 @@ class RobustStereoDetector final : public AnomalyDetector {
   cv::Mat pair_colour_;   // the colour test's score per pair (hysteresis only)
   cv::Mat colour_score_;  // its window mean
   cv::Mat score_;
-  cv::Mat chroma_live_;  // CV_32FC3 chromaticities (chroma_neighbourhood only)
+  cv::Mat planes_live_;  // CV_8UC1: the colour channels as planes, rows c * height + y
+  cv::Mat planes_ref_;
+  cv::Mat chroma_live_;  // CV_32FC1 chromaticity planes, as planes_live_ (chroma_neighbourhood only)
   cv::Mat chroma_ref_;
-  cv::Mat combined_;
-  cv::Mat combined_colour_;  // the same for the colour score  // CV_32FC1: the score the masks threshold (bracketed: min of both)
+  // scorePairs' rows in reference order: the live side gathered through the
+  // disparities, and the scores before they are scattered back.
+  enum PairSlot {
+    kSlotZ,
+    kSlotChroma,                  // 3 planes
+    kSlotLive = kSlotChroma + 3,  // 3 planes (1 for grey)
+    kSlotGainK = kSlotLive + 3,
+    kSlotLogRatio,
+    kSlotGain,
+    kSlotScore,
+    kSlotEvidence,
+    kSlotColour,
+    kPairSlots
+  };
+  std::vector<float> pair_rows_;       // kPairSlots x width
+  std::vector<std::int32_t> partner_;  // width: the live x of each reference x
+  cv::Mat combined_;                   // CV_32FC1: the score the masks threshold (bracketed: min of both)
+  cv::Mat combined_colour_;            // the same for the colour score
   cv::Mat change_;
   cv::Mat change_other_;
   cv::Mat opened_;
@@ -205,7 +223,11 @@ class RobustStereoDetector final : public AnomalyDetector {
 
   RobustStereoDetector(const RobustAnomalyParams& params, DpStereo stereo);
   void prepare(const cv::Mat& live, const cv::Mat& reference);
-  void normalise(const cv::Mat& image, cv::Mat& grey, cv::Mat& z, cv::Mat& z8);
+  void normalise(const cv::Mat& image, cv::Mat& planes, cv::Mat& grey, cv::Mat& z, cv::Mat& z8);
+  // The per-pair scores of live against the reference last normalised
+  // (pair_score_, pair_colour_, evidence_).
+  template <int C>
+  void scorePairs(const cv::Mat& reference_planes);
   void estimateGain();
   // The change mask of live against one reference (before cleaning).
   void changeAgainst(const cv::Mat& live, const cv::Mat& reference, cv::Mat& change);
