@@ -313,48 +313,95 @@ void RobustStereoDetector::scorePairs(const cv::Mat& reference_planes) {
 
 namespace {
 
+// out_g[x] = the running sum of cs_g over the window [x - half, x + half]
+// cut at the border, for kRows rows side by side: each row's sum is one
+// serial chain of float additions, in the order the one-row loop made them
+// (so the sums are the same bits), and kRows independent chains keep the
+// adder busy where one chain waits out each addition's latency (the box
+// means were latency-bound: 6.5 % of the bracketed call for 4 % of its
+// instructions).
+template <std::size_t kRows>
+void runningSums(const float* const* cs, int w, int half, float* const* out) {
+  std::array<float, kRows> run{};
+  for (int x = 0; x < std::min(half, w); ++x)
+    for (std::size_t g = 0; g < kRows; ++g) run[g] += cs[g][x];
+  for (int x = 0; x < w; ++x) {
+    if (x + half < w)
+      for (std::size_t g = 0; g < kRows; ++g) run[g] += cs[g][x + half];
+    if (x - half - 1 >= 0)
+      for (std::size_t g = 0; g < kRows; ++g) run[g] -= cs[g][x - half - 1];
+    for (std::size_t g = 0; g < kRows; ++g) out[g][x] = run[g];
+  }
+}
+
+// out[x] /= the pixels of the window at x (rows_in rows), apart from the
+// chains: the divisions vectorise.
+void divideByWindow(int rows_in, int half, int w, float* __restrict out) {
+  for (int x = 0; x < w; ++x) {
+    const int cols_in = std::min(w - 1, x + half) - std::max(0, x - half) + 1;
+    out[x] = out[x] / static_cast<float>(rows_in * cols_in);
+  }
+}
+
 // dst = the mean of src (CV_32FC1) over a window x window box cut at the
-// image border (divided by the pixels inside). Running sums; allocation-free
-// once column_sum has held a row (cv::blur builds a filter engine per call).
+// image border (divided by the pixels inside). Running sums, down each
+// column then along each row; allocation-free once column_sum has held the
+// rows (cv::blur builds a filter engine per call).
 void boxMean(const cv::Mat& src, int window, std::vector<float>& column_sum, cv::Mat& dst) {
+  constexpr int kRows = 8;  // rows whose sums along x run side by side
   const int w = src.cols;
   const int h = src.rows;
   const int half = window / 2;
+  const auto wz = static_cast<std::size_t>(w);
   dst.create(src.size(), CV_32FC1);
-  column_sum.assign(static_cast<std::size_t>(w), 0.0f);  // capacity kept: no allocation after the first
+  // The running column sums, then their state at each row of a group.
+  column_sum.assign((kRows + 1) * wz, 0.0f);  // capacity kept: no allocation after the first
   float* cs = column_sum.data();
   int rows_in = 0;
   for (int r = 0; r < std::min(half, h); ++r, ++rows_in) {
     const auto* s = src.ptr<float>(r);
     for (int x = 0; x < w; ++x) cs[x] += s[x];
   }
-  for (int y = 0; y < h; ++y) {
-    if (y + half < h) {
-      const auto* s = src.ptr<float>(y + half);
-      for (int x = 0; x < w; ++x) cs[x] += s[x];
-      ++rows_in;
-    }
-    if (y - half - 1 >= 0) {
-      const auto* s = src.ptr<float>(y - half - 1);
-      for (int x = 0; x < w; ++x) cs[x] -= s[x];
-      --rows_in;
-    }
-    auto* out = dst.ptr<float>(y);
-    float run = 0.0f;
-    int cols_in = 0;
-    for (int x = 0; x < std::min(half, w); ++x, ++cols_in) run += cs[x];
-    for (int x = 0; x < w; ++x) {
-      if (x + half < w) {
-        run += cs[x + half];
-        ++cols_in;
+  const float* group_cs[kRows];
+  float* group_out[kRows];
+  int group_rows_in[kRows];
+  for (int y0 = 0; y0 < h; y0 += kRows) {
+    const int rows = std::min(kRows, h - y0);
+    for (int g = 0; g < rows; ++g) {
+      const int y = y0 + g;
+      if (y + half < h) {
+        const auto* s = src.ptr<float>(y + half);
+        for (int x = 0; x < w; ++x) cs[x] += s[x];
+        ++rows_in;
       }
-      if (x - half - 1 >= 0) {
-        run -= cs[x - half - 1];
-        --cols_in;
+      if (y - half - 1 >= 0) {
+        const auto* s = src.ptr<float>(y - half - 1);
+        for (int x = 0; x < w; ++x) cs[x] -= s[x];
+        --rows_in;
       }
-      out[x] = run / static_cast<float>(rows_in * cols_in);
+      float* copy = cs + static_cast<std::size_t>(g + 1) * wz;
+      std::copy_n(cs, w, copy);
+      group_cs[g] = copy;
+      group_out[g] = dst.ptr<float>(y);
+      group_rows_in[g] = rows_in;
     }
+    if (rows == kRows)
+      runningSums<static_cast<std::size_t>(kRows)>(group_cs, w, half, group_out);
+    else
+      for (int g = 0; g < rows; ++g) runningSums<1>(group_cs + g, w, half, group_out + g);
+    for (int g = 0; g < rows; ++g) divideByWindow(group_rows_in[g], half, w, group_out[g]);
   }
+}
+
+// out[x] = the minimum (erode) or maximum (dilate) of in over [x - half,
+// x + half], for the x in [x0, x1) whose window lies inside the row; one
+// pass per offset, so it vectorises.
+template <bool kErode>
+void minMaxRow(const std::uint8_t* __restrict in, int half, int x0, int x1, std::uint8_t* __restrict out) {
+  auto pick = [](std::uint8_t a, std::uint8_t b) { return kErode ? std::min(a, b) : std::max(a, b); };
+  for (int x = x0; x < x1; ++x) out[x] = in[x];
+  for (int k = 1; k <= half; ++k)
+    for (int x = x0; x < x1; ++x) out[x] = pick(out[x], pick(in[x - k], in[x + k]));
 }
 
 // dst = the minimum (erode) or maximum (dilate) of the binary src over a
@@ -370,14 +417,20 @@ void squareMinMax(const cv::Mat& src, int size, cv::Mat& tmp, cv::Mat& dst) {
   tmp.create(src.size(), CV_8UC1);
   dst.create(src.size(), CV_8UC1);
   auto pick = [](std::uint8_t a, std::uint8_t b) { return kErode ? std::min(a, b) : std::max(a, b); };
+  // The columns whose window the border cuts, one by one.
+  const int inner0 = std::min(half, w);
+  const int inner1 = std::max(inner0, w - half);
   for (int y = 0; y < h; ++y) {
     const auto* in = src.ptr<std::uint8_t>(y);
     auto* out = tmp.ptr<std::uint8_t>(y);
-    for (int x = 0; x < w; ++x) {
+    auto cut = [&](int x) {
       std::uint8_t v = in[x];
       for (int k = std::max(0, x - half); k <= std::min(w - 1, x + half); ++k) v = pick(v, in[k]);
       out[x] = v;
-    }
+    };
+    for (int x = 0; x < inner0; ++x) cut(x);
+    minMaxRow<kErode>(in, half, inner0, inner1, out);
+    for (int x = inner1; x < w; ++x) cut(x);
   }
   for (int y = 0; y < h; ++y) {
     auto* out = dst.ptr<std::uint8_t>(y);
@@ -387,6 +440,28 @@ void squareMinMax(const cv::Mat& src, int size, cv::Mat& tmp, cv::Mat& dst) {
       for (int x = 0; x < w; ++x) out[x] = pick(out[x], in[x]);
     }
   }
+}
+
+// change = 255 where the score exceeds grow or the colour score 1.
+void growCandidates(const float* __restrict score, const float* __restrict colour, float grow, int w,
+                    std::uint8_t* __restrict change) {
+  for (int x = 0; x < w; ++x) change[x] = (score[x] > grow) | (colour[x] > 1.0f) ? 255 : 0;
+}
+void growCandidates(const float* __restrict score, float grow, int w, std::uint8_t* __restrict change) {
+  for (int x = 0; x < w; ++x) change[x] = score[x] > grow ? 255 : 0;
+}
+
+// row[x] = (1 - tx) * cells[x0] + tx * cells[x1]: a row of cell values
+// interpolated along x at the columns' (x0, x1, tx).
+void interpolateRow(const float* __restrict cells, const std::int32_t* __restrict x0,
+                    const std::int32_t* __restrict x1, const float* __restrict tx, int w,
+                    float* __restrict row) {
+  for (int x = 0; x < w; ++x) row[x] = (1.0f - tx[x]) * cells[x0[x]] + tx[x] * cells[x1[x]];
+}
+// out[x] = (1 - ty) * r0[x] + ty * r1[x].
+void blendRows(const float* __restrict r0, const float* __restrict r1, float ty, int w,
+               float* __restrict out) {
+  for (int x = 0; x < w; ++x) out[x] = (1.0f - ty) * r0[x] + ty * r1[x];
 }
 
 }  // namespace
@@ -474,6 +549,11 @@ void RobustStereoDetector::prepare(const cv::Mat& live, const cv::Mat& reference
   cell_gain_.resize(cells);
   cell_gain_k_.resize(cells);
   neighbourhood_.reserve(static_cast<std::size_t>(params_.gain_median_cells * params_.gain_median_cells));
+  const auto columns = static_cast<std::size_t>(live.cols);
+  gain_x0_.resize(columns);
+  gain_x1_.resize(columns);
+  gain_tx_.resize(columns);
+  gain_rows_.resize(2 * static_cast<std::size_t>((live.rows + cell - 1) / cell) * columns);
   change_.create(live.size(), CV_8UC1);
   combined_.create(live.size(), CV_32FC1);
   combined_colour_.create(live.size(), CV_32FC1);
@@ -586,30 +666,40 @@ void RobustStereoDetector::estimateGain() {
   // the colour test (two bilinear passes over the image otherwise).
   const bool with_gain = params_.brightness_threshold > 0.0;
   const bool with_k = params_.colour_threshold > 0.0;
+  // Bilinear: along x within each row of cells first (the columns' x0, x1
+  // and tx are the same in every row, and one cell row serves all the image
+  // rows between its centre and the next), then between the two cell rows;
+  // the same products and sums as the one expression per pixel it was.
   const float inv_cell = 1.0f / static_cast<float>(cell);
+  const auto wz = static_cast<std::size_t>(w);
+  std::int32_t* col_x0 = gain_x0_.data();
+  std::int32_t* col_x1 = gain_x1_.data();
+  float* col_tx = gain_tx_.data();
+  for (int x = 0; x < w; ++x) {
+    float fx = (static_cast<float>(x) + 0.5f) * inv_cell - 0.5f;
+    if (fx < 0.0f) fx += static_cast<float>(gw);
+    const int x0 = std::min(static_cast<int>(fx), gw - 1);
+    col_x0[x] = x0;
+    col_x1[x] = (x0 + 1) % gw;
+    col_tx[x] = fx - static_cast<float>(x0);
+  }
+  // gh rows of G, then gh rows of e^-G.
+  auto cellRow = [&](bool k, int gy) {
+    return gain_rows_.data() + static_cast<std::size_t>((k ? gh : 0) + gy) * wz;
+  };
+  for (int gy = 0; gy < gh; ++gy) {
+    const auto offset = static_cast<std::size_t>(gy * gw);
+    if (with_gain) interpolateRow(cell_gain_.data() + offset, col_x0, col_x1, col_tx, w, cellRow(false, gy));
+    if (with_k) interpolateRow(cell_gain_k_.data() + offset, col_x0, col_x1, col_tx, w, cellRow(true, gy));
+  }
   for (int y = 0; y < h; ++y) {
     const float fy =
         std::clamp((static_cast<float>(y) + 0.5f) * inv_cell - 0.5f, 0.0f, static_cast<float>(gh - 1));
     const int y0 = std::min(static_cast<int>(fy), gh - 1);
     const int y1 = std::min(y0 + 1, gh - 1);
     const float ty = fy - static_cast<float>(y0);
-    auto* out = with_gain ? gain_.ptr<float>(y) : nullptr;
-    auto* out_k = with_k ? gain_k_.ptr<float>(y) : nullptr;
-    for (int x = 0; x < w; ++x) {
-      float fx = (static_cast<float>(x) + 0.5f) * inv_cell - 0.5f;
-      if (fx < 0.0f) fx += static_cast<float>(gw);
-      const int x0 = std::min(static_cast<int>(fx), gw - 1);
-      const int x1 = (x0 + 1) % gw;
-      const float tx = fx - static_cast<float>(x0);
-      auto at = [&](int gx, int gy) { return cell_gain_[static_cast<std::size_t>(gy * gw + gx)]; };
-      if (out != nullptr)
-        out[x] = (1.0f - ty) * ((1.0f - tx) * at(x0, y0) + tx * at(x1, y0)) +
-                 ty * ((1.0f - tx) * at(x0, y1) + tx * at(x1, y1));
-      auto at_k = [&](int gx, int gy) { return cell_gain_k_[static_cast<std::size_t>(gy * gw + gx)]; };
-      if (out_k != nullptr)
-        out_k[x] = (1.0f - ty) * ((1.0f - tx) * at_k(x0, y0) + tx * at_k(x1, y0)) +
-                   ty * ((1.0f - tx) * at_k(x0, y1) + tx * at_k(x1, y1));
-    }
+    if (with_gain) blendRows(cellRow(false, y0), cellRow(false, y1), ty, w, gain_.ptr<float>(y));
+    if (with_k) blendRows(cellRow(true, y0), cellRow(true, y1), ty, w, gain_k_.ptr<float>(y));
   }
 }
 
@@ -651,14 +741,15 @@ void RobustStereoDetector::changeAgainst(const cv::Mat& live, const cv::Mat& ref
   const bool colour = params_.colour_threshold > 0.0;
   if (colour) boxMean(pair_colour_, params_.score_window, column_sum_, colour_score_);
   for (int y = 0; y < live.rows; ++y) {
-    const auto* sc = score_.ptr<float>(y);
-    const auto* cs = colour ? colour_score_.ptr<float>(y) : nullptr;
-    auto* out = change.ptr<std::uint8_t>(y);
     // The colour test on its window mean alone: requiring the pixel's own
     // pair as well trimmed the object's rim but dropped the live pixels the
     // DP left unmatched inside objects (measured: corridor total 0.13 ->
     // 0.20).
-    for (int x = 0; x < live.cols; ++x) out[x] = sc[x] > grow || (cs != nullptr && cs[x] > 1.0f) ? 255 : 0;
+    if (colour)
+      growCandidates(score_.ptr<float>(y), colour_score_.ptr<float>(y), grow, live.cols,
+                     change.ptr<std::uint8_t>(y));
+    else
+      growCandidates(score_.ptr<float>(y), grow, live.cols, change.ptr<std::uint8_t>(y));
   }
 }
 

@@ -184,6 +184,12 @@ class RobustStereoDetector final : public AnomalyDetector {
   std::vector<float> cell_gain_;
   std::vector<float> cell_gain_k_;
   std::vector<float> neighbourhood_;
+  // estimateGain's bilinear step: per column its cells and weight, per row
+  // of cells the values interpolated along x.
+  std::vector<std::int32_t> gain_x0_;
+  std::vector<std::int32_t> gain_x1_;
+  std::vector<float> gain_tx_;
+  std::vector<float> gain_rows_;
   cv::Mat disparity_;
   cv::Mat occluded_;
   cv::Mat pair_score_;
