@@ -26,23 +26,18 @@ const std::uint8_t* planeRow(const cv::Mat& planes, int height, int c, int y) {
 // image as it is. Every per-pixel colour loop below then reads unit-stride
 // rows and vectorises; the interleaved 3-byte pixels (stride-3 byte loads)
 // do not on SSE2 (-fopt-info-vec: "relevant stmt not supported").
+// cv::split deinterleaves with OpenCV's SIMD (a scalar loop was 1M
+// instructions an image) and, into views of the right size, allocates
+// nothing.
 void splitPlanes(const cv::Mat& image, cv::Mat& planes) {
   if (image.channels() == 1) {
     image.copyTo(planes);
     return;
   }
   planes.create(3 * image.rows, image.cols, CV_8UC1);
-  for (int y = 0; y < image.rows; ++y) {
-    const auto* in = image.ptr<std::uint8_t>(y);
-    auto* p0 = planes.ptr<std::uint8_t>(y);
-    auto* p1 = planes.ptr<std::uint8_t>(image.rows + y);
-    auto* p2 = planes.ptr<std::uint8_t>(2 * image.rows + y);
-    for (int x = 0; x < image.cols; ++x) {
-      p0[x] = in[3 * x];
-      p1[x] = in[3 * x + 1];
-      p2[x] = in[3 * x + 2];
-    }
-  }
+  cv::Mat views[3] = {planes.rowRange(0, image.rows), planes.rowRange(image.rows, 2 * image.rows),
+                      planes.rowRange(2 * image.rows, 3 * image.rows)};
+  cv::split(image, views);
 }
 
 // BT.601 luma in 8-bit fixed point from the planes; a hand loop because
@@ -103,14 +98,41 @@ void toChroma(const cv::Mat& planes, int min_sum, cv::Mat& chroma) {
               planes.cols, chroma.ptr<float>(y), chroma.ptr<float>(h + y), chroma.ptr<float>(2 * h + y));
 }
 
+// The live pixel of each reference pixel: x - d, or x itself where the DP
+// left the reference pixel unmatched (a safe index, whose scores are
+// computed and dropped).
+void partnerRow(const std::uint8_t* __restrict occ, const std::int16_t* __restrict d, int w,
+                std::int32_t* __restrict partner) {
+  for (int x = 0; x < w; ++x)
+    partner[x] = x - (d[x] & -static_cast<int>(occ[x] == 0));  // a select, branch-free
+}
+
 // dst[x] = src[partner[x]]: the live side in reference order.
 void gatherRow(const float* __restrict src, const std::int32_t* __restrict partner, int w,
                float* __restrict dst) {
   for (int x = 0; x < w; ++x) dst[x] = src[partner[x]];
 }
-void gatherRow(const std::uint8_t* __restrict src, const std::int32_t* __restrict partner, int w,
-               float* __restrict dst) {
-  for (int x = 0; x < w; ++x) dst[x] = static_cast<float>(src[partner[x]]);
+void gatherRow(const std::uint32_t* __restrict src, const std::int32_t* __restrict partner, int w,
+               std::uint32_t* __restrict dst) {
+  for (int x = 0; x < w; ++x) dst[x] = src[partner[x]];
+}
+
+// Channel c of a packed pixel (packLive).
+inline float channel(std::uint32_t v, int c) {
+  return static_cast<float>((v >> (8 * c)) & 0xFFU);
+}
+
+// A row of the live image packed one pixel a word (B | G << 8 | R << 16, or
+// the grey level): the colour terms then gather one word per pixel instead
+// of three bytes and three chromaticities.
+void packRow(const std::uint8_t* __restrict p0, const std::uint8_t* __restrict p1,
+             const std::uint8_t* __restrict p2, int w, std::uint32_t* __restrict out) {
+  for (int x = 0; x < w; ++x)
+    out[x] = static_cast<std::uint32_t>(p0[x]) | static_cast<std::uint32_t>(p1[x]) << 8 |
+             static_cast<std::uint32_t>(p2[x]) << 16;
+}
+void packRow(const std::uint8_t* __restrict p0, int w, std::uint32_t* __restrict out) {
+  for (int x = 0; x < w; ++x) out[x] = p0[x];
 }
 
 void structureRow(const float* __restrict zr, const float* __restrict zl, float inv_structure, int w,
@@ -118,37 +140,52 @@ void structureRow(const float* __restrict zr, const float* __restrict zl, float 
   for (int x = 0; x < w; ++x) s[x] = std::abs(zr[x] - zl[x]) * inv_structure;
 }
 
-// The live pixel's chromaticity (b) against the nearest of the reference's
-// at its partner (m) and just above (u) and below (d).
+// The live pixel's chromaticity (from its packed bytes, as toChroma makes
+// it: the same quotient and product) against the nearest of the
+// reference's at its partner (m) and just above (u) and below (d). A dark
+// live pixel has none (toChroma's kNoChroma) and adds nothing.
 void chromaSearchRow(const float* __restrict u0, const float* __restrict u1, const float* __restrict u2,
                      const float* __restrict m0, const float* __restrict m1, const float* __restrict m2,
                      const float* __restrict d0, const float* __restrict d1, const float* __restrict d2,
-                     const float* __restrict b0, const float* __restrict b1, const float* __restrict b2,
-                     float inv_chroma, int w, float* __restrict s) {
+                     const std::uint32_t* __restrict live, int min_sum, float inv_chroma, int w,
+                     float* __restrict s) {
   for (int x = 0; x < w; ++x) {
+    const std::uint32_t v = live[x];
+    const int l0 = static_cast<int>(v & 0xFFU);
+    const int l1 = static_cast<int>((v >> 8) & 0xFFU);
+    const int l2 = static_cast<int>((v >> 16) & 0xFFU);
+    const int sum = l0 + l1 + l2;
+    const bool dark = (sum < min_sum) | (sum == 0);
+    const float inv = 1.0f / static_cast<float>(sum + (sum == 0 ? 1 : 0));
+    const float b0 = static_cast<float>(l0) * inv;
+    const float b1 = static_cast<float>(l1) * inv;
+    const float b2 = static_cast<float>(l2) * inv;
     float best = kNoChroma;
-    best = std::min(best, std::abs(u0[x] - b0[x]) + std::abs(u1[x] - b1[x]) + std::abs(u2[x] - b2[x]));
-    best = std::min(best, std::abs(m0[x] - b0[x]) + std::abs(m1[x] - b1[x]) + std::abs(m2[x] - b2[x]));
-    best = std::min(best, std::abs(d0[x] - b0[x]) + std::abs(d1[x] - b1[x]) + std::abs(d2[x] - b2[x]));
-    s[x] = pick((b0[x] < kNoChroma) & (best <= 2.0f), s[x] + best * inv_chroma, s[x]);
+    best = std::min(best, std::abs(u0[x] - b0) + std::abs(u1[x] - b1) + std::abs(u2[x] - b2));
+    best = std::min(best, std::abs(m0[x] - b0) + std::abs(m1[x] - b1) + std::abs(m2[x] - b2));
+    best = std::min(best, std::abs(d0[x] - b0) + std::abs(d1[x] - b1) + std::abs(d2[x] - b2));
+    s[x] = pick(!dark & (best <= 2.0f), s[x] + best * inv_chroma, s[x]);
   }
 }
 
-// The partner's chromaticity alone, from the bytes (a: reference, b: live).
+// The partner's chromaticity alone, from the bytes (a: reference planes,
+// live: packed).
 void chromaPartnerRow(const std::uint8_t* __restrict a0, const std::uint8_t* __restrict a1,
-                      const std::uint8_t* __restrict a2, const float* __restrict b0,
-                      const float* __restrict b1, const float* __restrict b2, int min_sum, float inv_chroma,
-                      int w, float* __restrict s) {
+                      const std::uint8_t* __restrict a2, const std::uint32_t* __restrict live, int min_sum,
+                      float inv_chroma, int w, float* __restrict s) {
   for (int x = 0; x < w; ++x) {
+    const float b0 = channel(live[x], 0);
+    const float b1 = channel(live[x], 1);
+    const float b2 = channel(live[x], 2);
     const int sum_a = a0[x] + a1[x] + a2[x];
-    const int sum_b = static_cast<int>(b0[x] + b1[x] + b2[x]);  // small integers: exact
+    const int sum_b = static_cast<int>(b0 + b1 + b2);  // small integers: exact
     // Chromaticities c / sum: a global or smooth gain cancels.
     const float ia = 1.0f / static_cast<float>(sum_a);
     const float ib = 1.0f / static_cast<float>(sum_b);
     float chroma = 0.0f;
-    chroma += std::abs(static_cast<float>(a0[x]) * ia - b0[x] * ib);
-    chroma += std::abs(static_cast<float>(a1[x]) * ia - b1[x] * ib);
-    chroma += std::abs(static_cast<float>(a2[x]) * ia - b2[x] * ib);
+    chroma += std::abs(static_cast<float>(a0[x]) * ia - b0 * ib);
+    chroma += std::abs(static_cast<float>(a1[x]) * ia - b1 * ib);
+    chroma += std::abs(static_cast<float>(a2[x]) * ia - b2 * ib);
     s[x] = pick((sum_a >= min_sum) & (sum_b >= min_sum), s[x] + chroma * inv_chroma, s[x]);
   }
 }
@@ -158,25 +195,24 @@ void brightnessRow(const float* __restrict lr, const float* __restrict gn, float
   for (int x = 0; x < w; ++x) s[x] += std::abs(lr[x] - gn[x]) * inv_brightness;
 }
 
-// The Manhattan RGB distance of reference (a) and live (b) with the live
-// pixel times k = e^-G, / the threshold.
+// The Manhattan RGB distance of reference (a) and live (packed) with the
+// live pixel times k = e^-G, / the threshold.
 void colourRow(const std::uint8_t* __restrict a0, const std::uint8_t* __restrict a1,
-               const std::uint8_t* __restrict a2, const float* __restrict b0, const float* __restrict b1,
-               const float* __restrict b2, const float* __restrict k, float inv_colour, int w,
-               float* __restrict dst) {
+               const std::uint8_t* __restrict a2, const std::uint32_t* __restrict live,
+               const float* __restrict k, float inv_colour, int w, float* __restrict dst) {
   for (int x = 0; x < w; ++x) {
     float dist = 0.0f;
-    dist += std::abs(static_cast<float>(a0[x]) - k[x] * b0[x]);
-    dist += std::abs(static_cast<float>(a1[x]) - k[x] * b1[x]);
-    dist += std::abs(static_cast<float>(a2[x]) - k[x] * b2[x]);
+    dist += std::abs(static_cast<float>(a0[x]) - k[x] * channel(live[x], 0));
+    dist += std::abs(static_cast<float>(a1[x]) - k[x] * channel(live[x], 1));
+    dist += std::abs(static_cast<float>(a2[x]) - k[x] * channel(live[x], 2));
     dst[x] = dist * inv_colour;
   }
 }
-void colourRow(const std::uint8_t* __restrict a0, const float* __restrict b0, const float* __restrict k,
-               float inv_colour, int w, float* __restrict dst) {
+void colourRow(const std::uint8_t* __restrict a0, const std::uint32_t* __restrict live,
+               const float* __restrict k, float inv_colour, int w, float* __restrict dst) {
   for (int x = 0; x < w; ++x) {
     float dist = 0.0f;
-    dist += std::abs(static_cast<float>(a0[x]) - k[x] * b0[x]);
+    dist += std::abs(static_cast<float>(a0[x]) - k[x] * channel(live[x], 0));
     dist *= 3.0f;  // grey counts its one channel three times
     dst[x] = dist * inv_colour;
   }
@@ -216,10 +252,9 @@ void RobustStereoDetector::scorePairs(const cv::Mat& reference_planes) {
   // With hysteresis the colour test only grows blobs (pair_colour); the
   // seeds stay structure and chromaticity, which a lamp's pool keeps.
   const bool colour_grows = use_colour && params.seed_threshold > 0.0;
-  // The live bytes are gathered for the colour test and for the partner-only
-  // chromaticity; the evidence needs its own copy of the score when a later
-  // term changes it.
-  const bool live_bytes = use_colour || (use_chroma && !chroma_search);
+  // The live bytes are gathered for the colour and chromaticity terms; the
+  // evidence needs its own copy of the score when a later term changes it.
+  const bool live_bytes = use_colour || use_chroma;
   const bool separate_evidence = use_brightness || (use_colour && !colour_grows);
   const auto wz = static_cast<std::size_t>(w);
   float* slot[kPairSlots];
@@ -228,19 +263,15 @@ void RobustStereoDetector::scorePairs(const cv::Mat& reference_planes) {
   float* const ev_score = separate_evidence ? slot[kSlotEvidence] : s;
   float* const colour = slot[kSlotColour];
   std::int32_t* const partner = partner_.data();
+  std::uint32_t* const live = live_row_.data();
   for (int y = 0; y < h; ++y) {
     const auto* zr = z_ref_.ptr<float>(y);
     const auto* d = disparity_.ptr<std::int16_t>(y);
     const auto* occ = occluded_.ptr<std::uint8_t>(y);
-    // 1. The live pixel of each reference pixel (itself where occluded: a
-    // safe index, whose scores are computed and dropped).
-    for (int x = 0; x < w; ++x) partner[x] = occ[x] != 0 ? x : x - d[x];
+    // 1. The live side in reference order.
+    partnerRow(occ, d, w, partner);
     gatherRow(z_live_.ptr<float>(y), partner, w, slot[kSlotZ]);
-    if (chroma_search)
-      for (int c = 0; c < 3; ++c)
-        gatherRow(chroma_live_.ptr<float>(c * h + y), partner, w, slot[kSlotChroma + c]);
-    if (live_bytes)
-      for (int c = 0; c < C; ++c) gatherRow(planeRow(planes_live_, h, c, y), partner, w, slot[kSlotLive + c]);
+    if (live_bytes) gatherRow(packed_live_.ptr<std::uint32_t>(y), partner, w, live);
     if (use_colour) gatherRow(gain_k_.ptr<float>(y), partner, w, slot[kSlotGainK]);
     if (use_brightness) {
       gatherRow(log_ratio_.ptr<float>(y), partner, w, slot[kSlotLogRatio]);
@@ -249,9 +280,6 @@ void RobustStereoDetector::scorePairs(const cv::Mat& reference_planes) {
 
     // 2. The terms, whole rows at a time.
     structureRow(zr, slot[kSlotZ], inv_structure, w, s);
-    const float* b0 = slot[kSlotChroma];
-    const float* b1 = slot[kSlotChroma + 1];
-    const float* b2 = slot[kSlotChroma + 2];
     if (chroma_search) {
       // The live pixel's chromaticity against the nearest of its partner's
       // and the two above and below: the DP aligns the rows only, and the
@@ -265,11 +293,10 @@ void RobustStereoDetector::scorePairs(const cv::Mat& reference_planes) {
       const int up = std::max(0, y - 1);
       const int down = std::min(h - 1, y + 1);
       chromaSearchRow(ref(0, up), ref(1, up), ref(2, up), ref(0, y), ref(1, y), ref(2, y), ref(0, down),
-                      ref(1, down), ref(2, down), b0, b1, b2, inv_chroma, w, s);
+                      ref(1, down), ref(2, down), live, min_sum, inv_chroma, w, s);
     } else if (use_chroma) {
       chromaPartnerRow(planeRow(reference_planes, h, 0, y), planeRow(reference_planes, h, 1, y),
-                       planeRow(reference_planes, h, 2, y), slot[kSlotLive], slot[kSlotLive + 1],
-                       slot[kSlotLive + 2], min_sum, inv_chroma, w, s);
+                       planeRow(reference_planes, h, 2, y), live, min_sum, inv_chroma, w, s);
     }
     // Evidence: structure or colour changed by themselves. A lamp's pool
     // dims a wall and keeps its texture and colour; an object replaces
@@ -288,10 +315,9 @@ void RobustStereoDetector::scorePairs(const cv::Mat& reference_planes) {
       float* dst = colour_grows ? colour : s;
       if constexpr (C == 3)
         colourRow(planeRow(reference_planes, h, 0, y), planeRow(reference_planes, h, 1, y),
-                  planeRow(reference_planes, h, 2, y), slot[kSlotLive], slot[kSlotLive + 1],
-                  slot[kSlotLive + 2], slot[kSlotGainK], inv_colour, w, dst);
+                  planeRow(reference_planes, h, 2, y), live, slot[kSlotGainK], inv_colour, w, dst);
       else
-        colourRow(planeRow(reference_planes, h, 0, y), slot[kSlotLive], slot[kSlotGainK], inv_colour, w, dst);
+        colourRow(planeRow(reference_planes, h, 0, y), live, slot[kSlotGainK], inv_colour, w, dst);
     }
 
     // 3. Back to the live pixels; those without a partner score 0.
@@ -559,9 +585,17 @@ void RobustStereoDetector::prepare(const cv::Mat& live, const cv::Mat& reference
   combined_colour_.create(live.size(), CV_32FC1);
   pair_rows_.resize(static_cast<std::size_t>(kPairSlots) * static_cast<std::size_t>(live.cols));
   partner_.resize(static_cast<std::size_t>(live.cols));
+  live_row_.resize(static_cast<std::size_t>(live.cols));
   normalise(live, planes_live_, grey_live_, z_live_, z8_live_);
-  if (live.channels() == 3 && params_.chroma_neighbourhood)
-    toChroma(planes_live_, params_.chroma_min_sum, chroma_live_);
+  packed_live_.create(live.size(), CV_32SC1);
+  for (int y = 0; y < live.rows; ++y) {
+    auto* out = packed_live_.ptr<std::uint32_t>(y);
+    if (live.channels() == 3)
+      packRow(planeRow(planes_live_, live.rows, 0, y), planeRow(planes_live_, live.rows, 1, y),
+              planeRow(planes_live_, live.rows, 2, y), live.cols, out);
+    else
+      packRow(planeRow(planes_live_, live.rows, 0, y), live.cols, out);
+  }
 }
 
 void RobustStereoDetector::normalise(const cv::Mat& image, cv::Mat& planes, cv::Mat& grey, cv::Mat& z,

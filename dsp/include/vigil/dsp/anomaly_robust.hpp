@@ -198,15 +198,13 @@ class RobustStereoDetector final : public AnomalyDetector {
   cv::Mat score_;
   cv::Mat planes_live_;  // CV_8UC1: the colour channels as planes, rows c * height + y
   cv::Mat planes_ref_;
-  cv::Mat chroma_live_;  // CV_32FC1 chromaticity planes, as planes_live_ (chroma_neighbourhood only)
-  cv::Mat chroma_ref_;
+  cv::Mat packed_live_;  // CV_32SC1: the live pixel packed in a word, B | G << 8 | R << 16 (or grey)
+  cv::Mat chroma_ref_;   // CV_32FC1 chromaticity planes, as planes_ref_ (chroma_neighbourhood only)
   // scorePairs' rows in reference order: the live side gathered through the
   // disparities, and the scores before they are scattered back.
   enum PairSlot {
     kSlotZ,
-    kSlotChroma,                  // 3 planes
-    kSlotLive = kSlotChroma + 3,  // 3 planes (1 for grey)
-    kSlotGainK = kSlotLive + 3,
+    kSlotGainK,
     kSlotLogRatio,
     kSlotGain,
     kSlotScore,
@@ -214,10 +212,11 @@ class RobustStereoDetector final : public AnomalyDetector {
     kSlotColour,
     kPairSlots
   };
-  std::vector<float> pair_rows_;       // kPairSlots x width
-  std::vector<std::int32_t> partner_;  // width: the live x of each reference x
-  cv::Mat combined_;                   // CV_32FC1: the score the masks threshold (bracketed: min of both)
-  cv::Mat combined_colour_;            // the same for the colour score
+  std::vector<float> pair_rows_;         // kPairSlots x width
+  std::vector<std::int32_t> partner_;    // width: the live x of each reference x
+  std::vector<std::uint32_t> live_row_;  // width: packed_live_ gathered
+  cv::Mat combined_;                     // CV_32FC1: the score the masks threshold (bracketed: min of both)
+  cv::Mat combined_colour_;              // the same for the colour score
   cv::Mat change_;
   cv::Mat change_other_;
   cv::Mat opened_;
