@@ -360,13 +360,11 @@ void runningSums(const float* const* cs, int w, int half, float* const* out) {
   }
 }
 
-// out[x] /= the pixels of the window at x (rows_in rows), apart from the
-// chains: the divisions vectorise.
-void divideByWindow(int rows_in, int half, int w, float* __restrict out) {
-  for (int x = 0; x < w; ++x) {
-    const int cols_in = std::min(w - 1, x + half) - std::max(0, x - half) + 1;
-    out[x] = out[x] / static_cast<float>(rows_in * cols_in);
-  }
+// out[x] /= the pixels of the window at x: rows_in rows times cols[x]
+// columns, apart from the chains so that the divisions vectorise. Small
+// integers: their float product is the integer product exactly.
+void divideByWindow(float rows_in, const float* __restrict cols, int w, float* __restrict out) {
+  for (int x = 0; x < w; ++x) out[x] = out[x] / (rows_in * cols[x]);
 }
 
 // dst = the mean of src (CV_32FC1) over a window x window box cut at the
@@ -380,9 +378,13 @@ void boxMean(const cv::Mat& src, int window, std::vector<float>& column_sum, cv:
   const int half = window / 2;
   const auto wz = static_cast<std::size_t>(w);
   dst.create(src.size(), CV_32FC1);
-  // The running column sums, then their state at each row of a group.
-  column_sum.assign((kRows + 1) * wz, 0.0f);  // capacity kept: no allocation after the first
+  // The running column sums, then their state at each row of a group, then
+  // the columns in each column's window.
+  column_sum.assign((kRows + 2) * wz, 0.0f);  // capacity kept: no allocation after the first
   float* cs = column_sum.data();
+  float* cols = cs + static_cast<std::size_t>(kRows + 1) * wz;
+  for (int x = 0; x < w; ++x)
+    cols[x] = static_cast<float>(std::min(w - 1, x + half) - std::max(0, x - half) + 1);
   int rows_in = 0;
   for (int r = 0; r < std::min(half, h); ++r, ++rows_in) {
     const auto* s = src.ptr<float>(r);
@@ -415,7 +417,8 @@ void boxMean(const cv::Mat& src, int window, std::vector<float>& column_sum, cv:
       runningSums<static_cast<std::size_t>(kRows)>(group_cs, w, half, group_out);
     else
       for (int g = 0; g < rows; ++g) runningSums<1>(group_cs + g, w, half, group_out + g);
-    for (int g = 0; g < rows; ++g) divideByWindow(group_rows_in[g], half, w, group_out[g]);
+    for (int g = 0; g < rows; ++g)
+      divideByWindow(static_cast<float>(group_rows_in[g]), cols, w, group_out[g]);
   }
 }
 
