@@ -25,6 +25,11 @@ include(VigilWarnings)
 if(VIGIL_SANITIZERS)
   add_compile_options(-fsanitize=${VIGIL_SANITIZERS} -fno-omit-frame-pointer -fno-sanitize-recover=all)
   add_link_options(-fsanitize=${VIGIL_SANITIZERS})
+else()
+  # Debian's hardening flags (dpkg-buildflags): the checked memcpy, snprintf &
+  # co. where a size is known at compile time. Only with optimisation (the
+  # checks need it) and never with a sanitizer (which replaces those calls).
+  add_compile_options("$<$<CONFIG:Release>:-U_FORTIFY_SOURCE;-D_FORTIFY_SOURCE=2>")
 endif()
 
 find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc imgcodecs video videoio)

@@ -241,7 +241,7 @@ TEST(KernelGpio, CrashOfTheOwnerReleasesTheSirenAndARestartStartsOff) {
     if (!backend.configure() || !backend.activate()) ::_exit(2);
     backend.set(GpioOutput::kSiren, true, 0);
     const char byte = 1;
-    (void)::write(ready[1], &byte, 1);
+    if (::write(ready[1], &byte, 1) != 1) ::_exit(3);
     for (;;) ::pause();
   }
   char byte = 0;
