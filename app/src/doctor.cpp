@@ -14,14 +14,18 @@
 
 #include <algorithm>
 #include <array>
+#include <cctype>
 #include <cerrno>
 #include <chrono>
 #include <cstring>
 #include <fstream>
 #include <initializer_list>
+#include <limits>
 #include <optional>
 #include <sstream>
+#include <string_view>
 #include <thread>
+#include <utility>
 
 #include "vigil/app/camera_factory.hpp"
 #include "vigil/app/sim_hardware.hpp"
@@ -647,7 +651,125 @@ std::vector<DoctorCheck> checkStorage(const RobotConfig& config) {
 // ---------------------------------------------------------------------------
 // Real time
 
-DoctorCheck checkRealtime(const RobotConfig& config) {
+namespace {
+
+// systemd's resource values (systemd.exec "Process Properties"): a number,
+// "infinity", a size with a 1024-based suffix for LimitMEMLOCK, "soft:hard"
+// (the soft value is what the process may use). nullopt: not understood.
+std::optional<std::uint64_t> parseLimit(std::string value, bool size) {
+  if (const auto colon = value.find(':'); colon != std::string::npos) value.resize(colon);
+  if (value == "infinity") return std::numeric_limits<std::uint64_t>::max();
+  std::uint64_t scale = 1;
+  if (size && !value.empty()) {
+    static constexpr std::string_view kSuffixes = "KMGTPE";
+    if (const auto at = kSuffixes.find(static_cast<char>(std::toupper(value.back())));
+        at != std::string_view::npos) {
+      scale = std::uint64_t{1} << (10 * (at + 1));
+      value.pop_back();
+    }
+  }
+  if (value.empty() || value.find_first_not_of("0123456789") != std::string::npos) return std::nullopt;
+  return std::strtoull(value.c_str(), nullptr, 10) * scale;
+}
+
+std::string filesText(const std::vector<fs::path>& files) {
+  std::string out;
+  for (const fs::path& f : files) out += (out.empty() ? "" : " + ") + f.string();
+  return out;
+}
+
+}  // namespace
+
+std::vector<fs::path> serviceUnitFiles(const fs::path& root, const std::string& unit) {
+  // systemd.unit(5), "Unit File Load Path" for the system manager.
+  static constexpr std::array<const char*, 4> kDirs = {"etc/systemd/system", "run/systemd/system",
+                                                       "lib/systemd/system", "usr/lib/systemd/system"};
+  std::vector<fs::path> out;
+  std::error_code ec;
+  for (const char* dir : kDirs)
+    if (fs::is_regular_file(root / dir / unit, ec)) {
+      out.push_back(root / dir / unit);
+      break;
+    }
+  if (out.empty()) return out;
+  std::vector<fs::path> dropins;
+  for (const char* dir : kDirs) {
+    for (const auto& entry : fs::directory_iterator(root / dir / (unit + ".d"), ec)) {
+      const fs::path& f = entry.path();
+      if (f.extension() != ".conf" || !entry.is_regular_file(ec)) continue;
+      const bool hidden = std::any_of(dropins.begin(), dropins.end(),
+                                      [&](const fs::path& d) { return d.filename() == f.filename(); });
+      if (!hidden) dropins.push_back(f);
+    }
+  }
+  std::sort(dropins.begin(), dropins.end(),
+            [](const fs::path& a, const fs::path& b) { return a.filename() < b.filename(); });
+  out.insert(out.end(), dropins.begin(), dropins.end());
+  return out;
+}
+
+ServiceGrants readServiceGrants(const std::vector<fs::path>& files) {
+  ServiceGrants grants;
+  for (const fs::path& file : files) {
+    std::ifstream in(file);
+    if (!in) continue;
+    grants.files.push_back(file);
+    bool in_service = false;
+    std::string line, logical;
+    while (std::getline(in, line)) {
+      // A trailing backslash continues the line (systemd.syntax(7)).
+      if (!line.empty() && line.back() == '\\') {
+        line.back() = ' ';
+        logical += line;
+        continue;
+      }
+      logical += line;
+      std::string entry = std::exchange(logical, {});
+      const auto first = entry.find_first_not_of(" \t");
+      if (first == std::string::npos || entry[first] == '#' || entry[first] == ';') continue;
+      entry.erase(0, first);
+      entry.erase(entry.find_last_not_of(" \t\r") + 1);
+      if (entry.front() == '[') {
+        in_service = entry == "[Service]";
+        continue;
+      }
+      const auto eq = entry.find('=');
+      if (!in_service || eq == std::string::npos) continue;
+      std::string key = entry.substr(0, eq), value = entry.substr(eq + 1);
+      key.erase(key.find_last_not_of(" \t") + 1);
+      value.erase(0, std::min(value.size(), value.find_first_not_of(" \t")));
+      if (key == "AmbientCapabilities") {
+        // Each assignment adds to the set, an empty one empties it, a "~"
+        // one means all but those listed.
+        if (value.empty()) {
+          grants.cap_sys_nice = grants.cap_ipc_lock = false;
+          continue;
+        }
+        const bool inverted = value.front() == '~';
+        std::istringstream names(inverted ? value.substr(1) : value);
+        bool nice = false, lock = false;
+        for (std::string name; names >> name;) {
+          nice = nice || name == "CAP_SYS_NICE";
+          lock = lock || name == "CAP_IPC_LOCK";
+        }
+        if (inverted) {
+          grants.cap_sys_nice = !nice;
+          grants.cap_ipc_lock = !lock;
+        } else {
+          grants.cap_sys_nice = grants.cap_sys_nice || nice;
+          grants.cap_ipc_lock = grants.cap_ipc_lock || lock;
+        }
+      } else if (key == "LimitRTPRIO") {
+        grants.rtprio = parseLimit(value, /*size=*/false);
+      } else if (key == "LimitMEMLOCK") {
+        grants.memlock = parseLimit(value, /*size=*/true);
+      }
+    }
+  }
+  return grants;
+}
+
+DoctorCheck checkRealtime(const RobotConfig& config, const ServiceGrants& service) {
   const std::string name = "realtime";
   if (!config.realtime) return pass(name, "not used ([tasks] realtime = false: lockstep simulation)");
   int priority = 0;
@@ -671,14 +793,23 @@ DoctorCheck checkRealtime(const RobotConfig& config) {
     return fail(name, refused + " although " + allowed_by + " allows it: this cgroup has no real-time budget",
                 "give the service's cgroup real-time time (cpu.rt_runtime_us; in a container: docker run "
                 "--cpu-rt-runtime=950000 --ulimit rtprio=99) or run vigil outside it");
+  const std::string lacking = "RLIMIT_RTPRIO is " + limitText(rtprio.rlim_cur) + " and no CAP_SYS_NICE";
+  // A shell lacks what the unit gives the service: judge the service.
+  const bool unit_allows =
+      service.cap_sys_nice || (service.rtprio && *service.rtprio >= static_cast<std::uint64_t>(priority));
+  if (unit_allows)
+    return pass(name, fifo + " refused here (" + lacking + "), granted to the service by " +
+                          filesText(service.files) +
+                          (service.cap_sys_nice ? " (AmbientCapabilities=CAP_SYS_NICE)"
+                                                : " (LimitRTPRIO=" + std::to_string(*service.rtprio) + ")"));
   return fail(
-      name, refused + ": RLIMIT_RTPRIO is " + limitText(rtprio.rlim_cur) + " and no CAP_SYS_NICE",
+      name, refused + ": " + lacking,
       "LimitRTPRIO=" + std::to_string(priority) +
           " (or AmbientCapabilities=CAP_SYS_NICE) in vigil.service; in a shell: a line '@vigil - rtprio " +
           std::to_string(priority) + "' in /etc/security/limits.d/vigil.conf, log in again");
 }
 
-DoctorCheck checkMemoryLock(const RobotConfig& config) {
+DoctorCheck checkMemoryLock(const RobotConfig& config, const ServiceGrants& service) {
   const std::string name = "memlock";
   if (!config.realtime) return pass(name, "not used ([tasks] realtime = false: lockstep simulation)");
   if (hasCapability(CAP_IPC_LOCK)) return pass(name, "mlockall allowed (CAP_IPC_LOCK)");
@@ -693,16 +824,24 @@ DoctorCheck checkMemoryLock(const RobotConfig& config) {
   if (limit_kib > mapped_kib)
     return pass(name, "RLIMIT_MEMLOCK " + std::to_string(limit_kib) + " KiB, above the " +
                           std::to_string(mapped_kib) + " KiB this process maps (the tasks add their stacks)");
+  const std::string lacking = "RLIMIT_MEMLOCK is " + std::to_string(limit_kib) + " KiB, this process maps " +
+                              std::to_string(mapped_kib) + " KiB, and no CAP_IPC_LOCK";
+  const bool unlimited = service.memlock && *service.memlock == std::numeric_limits<std::uint64_t>::max();
+  if (service.cap_ipc_lock || unlimited || (service.memlock && *service.memlock / 1024 > mapped_kib))
+    return pass(name, "mlockall would fail here (" + lacking + "), allowed to the service by " +
+                          filesText(service.files) +
+                          (service.cap_ipc_lock ? " (AmbientCapabilities=CAP_IPC_LOCK)"
+                           : unlimited          ? " (LimitMEMLOCK=infinity)"
+                                       : " (LimitMEMLOCK=" + std::to_string(*service.memlock) + ")"));
   return fail(
-      name,
-      "mlockall would fail: RLIMIT_MEMLOCK is " + std::to_string(limit_kib) + " KiB, this process maps " +
-          std::to_string(mapped_kib) + " KiB, and no CAP_IPC_LOCK",
+      name, "mlockall would fail: " + lacking,
       "LimitMEMLOCK=infinity (or AmbientCapabilities=CAP_IPC_LOCK) in vigil.service; in a shell: a line "
       "'@vigil - memlock unlimited' in /etc/security/limits.d/vigil.conf, log in again");
 }
 
 std::vector<DoctorCheck> runDoctor(const RobotConfig& config, const DoctorTimeouts& timeouts,
-                                   const std::function<void(const DoctorCheck&)>& on_check) {
+                                   const std::function<void(const DoctorCheck&)>& on_check,
+                                   const ServiceGrants& service) {
   std::vector<DoctorCheck> out;
   auto add = [&](DoctorCheck c) {
     if (on_check) on_check(c);
@@ -713,8 +852,8 @@ std::vector<DoctorCheck> runDoctor(const RobotConfig& config, const DoctorTimeou
   for (DoctorCheck& c : checkGpio(config)) add(std::move(c));
   add(checkGamepad(config));
   for (DoctorCheck& c : checkStorage(config)) add(std::move(c));
-  add(checkRealtime(config));
-  add(checkMemoryLock(config));
+  add(checkRealtime(config, service));
+  add(checkMemoryLock(config, service));
   return out;
 }
 

@@ -19,6 +19,7 @@
 #include <filesystem>
 #include <fstream>
 #include <functional>
+#include <limits>
 #include <sstream>
 #include <string>
 #include <thread>
@@ -441,6 +442,102 @@ TEST(Doctor, RealTimeIsCheckedOnlyWhereItIsUsed) {
   EXPECT_TRUE(contains(rt.what, "SCHED_FIFO priority 90")) << rt.what;
   if (!rt.ok) {
     EXPECT_FALSE(rt.fix.empty());
+  }
+}
+
+void writeFile(const fs::path& path, const std::string& text) {
+  fs::create_directories(path.parent_path());
+  std::ofstream(path) << text;
+}
+
+TEST(Doctor, ServiceUnitFilesInSystemdsOrder) {
+  const fs::path root = vigil::test::scratchDir("doctor_unit_files");
+  EXPECT_TRUE(vigil::app::serviceUnitFiles(root).empty());  // not installed: nothing to read
+  writeFile(root / "lib/systemd/system/vigil.service", "[Service]\n");
+  writeFile(root / "lib/systemd/system/vigil.service.d/10-site.conf", "[Service]\n");
+  writeFile(root / "lib/systemd/system/vigil.service.d/05-board.conf", "[Service]\n");
+  writeFile(root / "lib/systemd/system/vigil.service.d/notes.txt", "not a drop-in\n");
+  writeFile(root / "etc/systemd/system/vigil.service.d/10-site.conf", "[Service]\n");  // hides lib's
+  const std::vector<fs::path> expected = {root / "lib/systemd/system/vigil.service",
+                                          root / "lib/systemd/system/vigil.service.d/05-board.conf",
+                                          root / "etc/systemd/system/vigil.service.d/10-site.conf"};
+  EXPECT_EQ(vigil::app::serviceUnitFiles(root), expected);
+  // A unit file in /etc replaces the package's.
+  writeFile(root / "etc/systemd/system/vigil.service", "[Service]\n");
+  EXPECT_EQ(vigil::app::serviceUnitFiles(root).front(), root / "etc/systemd/system/vigil.service");
+}
+
+TEST(Doctor, ServiceGrantsAreReadAsSystemdAppliesThem) {
+  // The package's unit: both capabilities, RT priority to 95, memory unlocked.
+  const fs::path unit = fs::path(VIGIL_SOURCE_DIR) / "packaging" / "vigil.service";
+  auto grants = vigil::app::readServiceGrants({unit});
+  ASSERT_EQ(grants.files.size(), 1u);
+  EXPECT_TRUE(grants.cap_sys_nice);
+  EXPECT_TRUE(grants.cap_ipc_lock);
+  EXPECT_EQ(grants.rtprio, 95u);
+  EXPECT_EQ(grants.memlock, std::numeric_limits<std::uint64_t>::max());
+
+  // A drop-in that takes them away again, with systemd's syntax around it.
+  const fs::path dir = vigil::test::scratchDir("doctor_grants");
+  writeFile(dir / "strict.conf",
+            "# a site's override\n[Unit]\nLimitRTPRIO=99\n\n[Service]\n; the capabilities reset\n"
+            "AmbientCapabilities=\nLimitMEMLOCK = 64M:128M\nLimitRTPRIO=10:20\n");
+  grants = vigil::app::readServiceGrants({unit, dir / "strict.conf", dir / "missing.conf"});
+  EXPECT_EQ(grants.files.size(), 2u);  // the unreadable one skipped
+  EXPECT_FALSE(grants.cap_sys_nice);
+  EXPECT_FALSE(grants.cap_ipc_lock);
+  EXPECT_EQ(grants.rtprio, 10u);  // the soft value; [Unit]'s line is not the service's
+  EXPECT_EQ(grants.memlock, 64u << 20);
+
+  writeFile(
+      dir / "more.conf",
+      "[Service]\nAmbientCapabilities=CAP_NET_RAW \\\n  CAP_IPC_LOCK\nAmbientCapabilities=~CAP_IPC_LOCK\n"
+      "LimitRTPRIO=\n");
+  grants = vigil::app::readServiceGrants({dir / "more.conf"});
+  EXPECT_TRUE(grants.cap_sys_nice);  // all but CAP_IPC_LOCK
+  EXPECT_FALSE(grants.cap_ipc_lock);
+  EXPECT_FALSE(grants.rtprio.has_value());  // reset: systemd's default
+}
+
+TEST(Doctor, RealTimeIsJudgedForTheServiceWhenTheShellLacksIt) {
+  auto config = vigil::app::parseRobotConfig("[robot]\nroute_file = \"/tmp/r.vgr\"\n", "robot.toml", "/tmp");
+  ASSERT_TRUE(config) << config.error().message;
+  config->realtime = true;
+  const auto packaged =
+      vigil::app::readServiceGrants({fs::path(VIGIL_SOURCE_DIR) / "packaging" / "vigil.service"});
+  const vigil::app::ServiceGrants none;
+
+  const DoctorCheck shell_rt = unprivileged([&] { return vigil::app::checkRealtime(*config, none); });
+  const DoctorCheck service_rt = unprivileged([&] { return vigil::app::checkRealtime(*config, packaged); });
+  std::printf("without the unit: %s\nwith the unit: %s\n", shell_rt.what.c_str(), service_rt.what.c_str());
+  EXPECT_TRUE(service_rt.ok) << service_rt.what;
+  if (!shell_rt.ok && !contains(shell_rt.what, "cgroup")) {
+    EXPECT_TRUE(contains(service_rt.what, "refused here (RLIMIT_RTPRIO is")) << service_rt.what;
+    EXPECT_TRUE(contains(service_rt.what, "granted to the service by")) << service_rt.what;
+    EXPECT_TRUE(contains(service_rt.what, "packaging/vigil.service (AmbientCapabilities=CAP_SYS_NICE)"))
+        << service_rt.what;
+  }
+  // A priority limit below the task table's 90 does not grant it.
+  vigil::app::ServiceGrants low;
+  low.files = packaged.files;
+  low.rtprio = 50;
+  const DoctorCheck low_rt = unprivileged([&] { return vigil::app::checkRealtime(*config, low); });
+  EXPECT_EQ(low_rt.ok, shell_rt.ok) << low_rt.what;
+
+  const DoctorCheck shell_lock = unprivileged([&] { return vigil::app::checkMemoryLock(*config, none); });
+  const DoctorCheck service_lock =
+      unprivileged([&] { return vigil::app::checkMemoryLock(*config, packaged); });
+  std::printf("without the unit: %s\nwith the unit: %s\n", shell_lock.what.c_str(),
+              service_lock.what.c_str());
+  EXPECT_TRUE(service_lock.ok) << service_lock.what;
+  if (!shell_lock.ok) {
+    EXPECT_TRUE(contains(service_lock.what, "mlockall would fail here")) << service_lock.what;
+    EXPECT_TRUE(contains(service_lock.what, "(AmbientCapabilities=CAP_IPC_LOCK)")) << service_lock.what;
+    // 64 KiB is less than any process maps.
+    vigil::app::ServiceGrants small;
+    small.files = packaged.files;
+    small.memlock = 64u << 10;
+    EXPECT_FALSE(unprivileged([&] { return vigil::app::checkMemoryLock(*config, small); }).ok);
   }
 }
 

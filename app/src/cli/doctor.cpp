@@ -44,11 +44,20 @@ int doctorCli(const DoctorCliOptions& opt) {
                                 ", gpio " + config->gpio.backend + ")",
                             {}})
             << std::endl;
+  // Run from a shell, this process lacks what vigil.service gives the
+  // firmware (ambient capabilities, limits): real time is judged with the
+  // installed unit's grants. Started by systemd (INVOCATION_ID set), the
+  // process has its unit's grants or not, and is judged alone.
+  const ServiceGrants service =
+      std::getenv("INVOCATION_ID") == nullptr ? readServiceGrants(serviceUnitFiles()) : ServiceGrants{};
   int failed = 0;
-  const auto checks = runDoctor(*config, {}, [&](const DoctorCheck& c) {
-    if (!c.ok) ++failed;
-    std::cout << formatCheck(c) << std::endl;  // flushed: the next check may take its timeout
-  });
+  const auto checks = runDoctor(
+      *config, {},
+      [&](const DoctorCheck& c) {
+        if (!c.ok) ++failed;
+        std::cout << formatCheck(c) << std::endl;  // flushed: the next check may take its timeout
+      },
+      service);
   std::cout << "vigil doctor: " << checks.size() + 1 << " checks, "
             << (failed == 0 ? std::string("all passed") : std::to_string(failed) + " failed") << "\n";
   return failed == 0 ? kExitOk : kExitFailure;

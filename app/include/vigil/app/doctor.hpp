@@ -22,6 +22,7 @@
 #include <cstdint>
 #include <filesystem>
 #include <functional>
+#include <optional>
 #include <span>
 #include <string>
 #include <vector>
@@ -83,18 +84,43 @@ DoctorCheck checkWritableDir(const std::string& name, const std::filesystem::pat
 // The route file's folder ("route store") and the event log's ("event log").
 std::vector<DoctorCheck> checkStorage(const RobotConfig& config);
 
+// What vigil.service gives the firmware beyond its user's own rights: doctor
+// run from a shell (`sudo -u vigil vigil doctor`) lacks the unit's ambient
+// capabilities and limits, so it reads them to judge real time for the
+// service rather than for the shell.
+struct ServiceGrants {
+  std::vector<std::filesystem::path> files;  // the unit and drop-ins read, in order; empty: none found
+  bool cap_sys_nice = false;                 // AmbientCapabilities= (merged over the files, "" resets)
+  bool cap_ipc_lock = false;
+  std::optional<std::uint64_t> rtprio;   // LimitRTPRIO= (the soft value)
+  std::optional<std::uint64_t> memlock;  // LimitMEMLOCK= in bytes (soft; UINT64_MAX: infinity)
+};
+// The files systemd reads for `unit` under `root`, in the order it applies
+// them: the unit file (the first of /etc, /run, /lib, /usr/lib/systemd/system
+// that has it), then its drop-ins (`unit`.d/*.conf in those folders, sorted
+// by name, a name in an earlier folder hiding the same name in a later one).
+std::vector<std::filesystem::path> serviceUnitFiles(const std::filesystem::path& root = "/",
+                                                    const std::string& unit = "vigil.service");
+// The [Service] grants in `files`, later files overriding earlier ones as
+// systemd does. Unreadable files are skipped.
+ServiceGrants readServiceGrants(const std::vector<std::filesystem::path>& files);
 // [tasks] realtime = true: a thread gets SCHED_FIFO at the task table's
 // highest priority (a short-lived rtos::RtTask, as the firmware's tasks).
-DoctorCheck checkRealtime(const RobotConfig& config);
+// Refused to this process but granted by `service` (not the service itself:
+// a shell): OK, saying so.
+DoctorCheck checkRealtime(const RobotConfig& config, const ServiceGrants& service = {});
 // [tasks] realtime = true: mlockall(MCL_CURRENT | MCL_FUTURE) is allowed
 // (CAP_IPC_LOCK, or RLIMIT_MEMLOCK above what the process maps). Judged
 // from the limit, not tried: under the sanitizers mlockall is a no-op.
-DoctorCheck checkMemoryLock(const RobotConfig& config);
+// As checkRealtime, the service's grants count when this process lacks them.
+DoctorCheck checkMemoryLock(const RobotConfig& config, const ServiceGrants& service = {});
 
 // Every check above for `config` (already valid: loadRobotConfig() and
 // runMismatch() passed), in the order the command prints them; `on_check`
 // sees each as it completes (the command prints while the next one runs).
+// Real time is judged with `service`'s grants.
 std::vector<DoctorCheck> runDoctor(const RobotConfig& config, const DoctorTimeouts& timeouts = {},
-                                   const std::function<void(const DoctorCheck&)>& on_check = {});
+                                   const std::function<void(const DoctorCheck&)>& on_check = {},
+                                   const ServiceGrants& service = {});
 
 }  // namespace vigil::app
