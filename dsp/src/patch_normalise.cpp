@@ -31,8 +31,17 @@ PatchNormaliser::PatchNormaliser(int width, int height, PatchNormaliseParams par
 }
 
 void PatchNormaliser::apply(const cv::Mat& grey, cv::Mat& out) {
+  run(grey, out, nullptr, 0.0f, 0.0f);
+}
+
+void PatchNormaliser::apply(const cv::Mat& grey, cv::Mat& out, cv::Mat& contrast, float offset, float floor) {
+  run(grey, out, &contrast, offset, floor);
+}
+
+void PatchNormaliser::run(const cv::Mat& grey, cv::Mat& out, cv::Mat* contrast, float offset, float floor) {
   CV_Assert(grey.type() == CV_8UC1 && grey.cols == width_ && grey.rows == height_);
   out.create(height_, width_, CV_32FC1);  // no-op when already allocated
+  if (contrast != nullptr) contrast->create(height_, width_, CV_32FC1);
 
   const int w = width_;
   const int h = height_;
@@ -100,12 +109,29 @@ void PatchNormaliser::apply(const cv::Mat& grey, cv::Mat& out) {
     const std::uint8_t* in = grey.ptr<std::uint8_t>(r);
     float* o = out.ptr<float>(r);
     // Fused mean / variance / normalise; vectorises (-fno-math-errno for sqrt).
+    if (contrast == nullptr) {
+      for (int c = 0; c < w; ++c) {
+        const float s = static_cast<float>(ps[c + win] - ps[c]);
+        const float q = static_cast<float>(pq[c + win] - pq[c]);
+        const float mean = s * inv_n;
+        const float var = std::max(q * inv_n - mean * mean, floor_var);
+        o[c] = (static_cast<float>(in[c]) - mean) / std::sqrt(var);
+      }
+      continue;
+    }
+    // The same, and the contrast from the same sums (sigma without the
+    // floor); o[c] is the same expression as above.
+    float* t = contrast->ptr<float>(r);
+    const float floor_sigma = std::sqrt(floor_var);
     for (int c = 0; c < w; ++c) {
       const float s = static_cast<float>(ps[c + win] - ps[c]);
       const float q = static_cast<float>(pq[c + win] - pq[c]);
       const float mean = s * inv_n;
-      const float var = std::max(q * inv_n - mean * mean, floor_var);
-      o[c] = (static_cast<float>(in[c]) - mean) / std::sqrt(var);
+      const float sigma = std::sqrt(std::max(q * inv_n - mean * mean, 0.0f));
+      // sqrt is correctly rounded and monotone: max(sqrt(a), sqrt(b)) is
+      // sqrt(max(a, b)) bit for bit, so one sqrt serves both.
+      o[c] = (static_cast<float>(in[c]) - mean) / std::max(sigma, floor_sigma);
+      t[c] = std::max(sigma / (mean + offset), floor);
     }
   }
 }

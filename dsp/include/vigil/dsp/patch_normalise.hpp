@@ -31,6 +31,11 @@ class PatchNormaliser {
 
   // grey: CV_8UC1, height x width. out: CV_32FC1, height x width.
   void apply(const cv::Mat& grey, cv::Mat& out);
+  // As apply(), and contrast (CV_32FC1) = max(sigma / (mu + offset), floor)
+  // per pixel, from the same window sums (sigma without the sigma floor):
+  // a local texture measure that a smooth multiplicative gain leaves as it
+  // is (the robust anomaly method's texture term).
+  void apply(const cv::Mat& grey, cv::Mat& out, cv::Mat& contrast, float offset, float floor);
 
  private:
   int width_;
@@ -40,6 +45,7 @@ class PatchNormaliser {
   // Vertical window sums per column, padded circularly by half_ on each side.
   std::vector<std::int32_t> column_sum_;
   std::vector<std::int32_t> column_sum_sq_;
+  void run(const cv::Mat& grey, cv::Mat& out, cv::Mat* contrast, float offset, float floor);
   // Prefix sums of the padded column sums, for the horizontal window.
   std::vector<std::int32_t> prefix_sum_;
   std::vector<std::int32_t> prefix_sum_sq_;
