@@ -67,7 +67,9 @@ void readRobust(Reader& rd, const toml::table& t, dsp::RobustAnomalyParams& p) {
                              "ignore_bottom_rows",    "seed_threshold",
                              "grow_threshold",        "min_seed_pixels",
                              "grow_into_bottom_rows", "colour_seed_threshold",
-                             "chroma_neighbourhood"});
+                             "chroma_neighbourhood",  "azimuth_wrap",
+                             "wrap_columns",          "texture_threshold",
+                             "texture_offset",        "texture_floor"});
   p.max_disparity = rd.integer(t, "robust", "max_disparity", 0, p.max_disparity);
   p.normalise.window = rd.integer(t, "robust", "normalise_window", 1, p.normalise.window);
   p.normalise.sigma_floor = toFloat(rd.number(t, "robust", "normalise_sigma_floor", p.normalise.sigma_floor));
@@ -95,6 +97,11 @@ void readRobust(Reader& rd, const toml::table& t, dsp::RobustAnomalyParams& p) {
   p.grow_into_bottom_rows = rd.boolean(t, "robust", "grow_into_bottom_rows", p.grow_into_bottom_rows);
   p.colour_seed_threshold = rd.number(t, "robust", "colour_seed_threshold", p.colour_seed_threshold);
   p.chroma_neighbourhood = rd.boolean(t, "robust", "chroma_neighbourhood", p.chroma_neighbourhood);
+  p.azimuth_wrap = rd.boolean(t, "robust", "azimuth_wrap", p.azimuth_wrap);
+  p.wrap_columns = rd.integer(t, "robust", "wrap_columns", 0, p.wrap_columns);
+  p.texture_threshold = rd.number(t, "robust", "texture_threshold", p.texture_threshold);
+  p.texture_offset = rd.number(t, "robust", "texture_offset", p.texture_offset);
+  p.texture_floor = rd.number(t, "robust", "texture_floor", p.texture_floor);
 }
 
 void readTracker(Reader& rd, const toml::table& t, dsp::ParticleTrackerParams& p) {

@@ -190,6 +190,17 @@ void chromaPartnerRow(const std::uint8_t* __restrict a0, const std::uint8_t* __r
   }
 }
 
+// s += (a - b) / (a + b) / threshold where the live contrast b is below
+// the reference's a (both at least the floor, so the sum is positive):
+// texture lost only. Texture gained is left to the structure term: where a
+// lamp's pool ends, the soft edge of the light is a ramp within the window
+// that raises sigma / mu over a flat wall (measured: both ways flagged
+// 97-100 % of the lamp-off frames).
+void textureRow(const float* __restrict a, const float* __restrict b, float inv_texture, int w,
+                float* __restrict s) {
+  for (int x = 0; x < w; ++x) s[x] += std::max(a[x] - b[x], 0.0f) / (a[x] + b[x]) * inv_texture;
+}
+
 void brightnessRow(const float* __restrict lr, const float* __restrict gn, float inv_brightness, int w,
                    float* __restrict s) {
   for (int x = 0; x < w; ++x) s[x] += std::abs(lr[x] - gn[x]) * inv_brightness;
@@ -245,6 +256,8 @@ void RobustStereoDetector::scorePairs(const cv::Mat& reference_planes) {
   const bool chroma_search = use_chroma && params.chroma_neighbourhood;
   const int h = z_ref_.rows;
   const int w = z_ref_.cols;
+  const bool use_texture = params.texture_threshold > 0.0;
+  const float inv_texture = use_texture ? static_cast<float>(1.0 / params.texture_threshold) : 0.0f;
   const bool use_brightness = params.brightness_threshold > 0.0;
   const float inv_brightness = use_brightness ? static_cast<float>(1.0 / params.brightness_threshold) : 0.0f;
   const bool use_colour = params.colour_threshold > 0.0;
@@ -273,6 +286,7 @@ void RobustStereoDetector::scorePairs(const cv::Mat& reference_planes) {
     gatherRow(z_live_.ptr<float>(y), partner, w, slot[kSlotZ]);
     if (live_bytes) gatherRow(packed_live_.ptr<std::uint32_t>(y), partner, w, live);
     if (use_colour) gatherRow(gain_k_.ptr<float>(y), partner, w, slot[kSlotGainK]);
+    if (use_texture) gatherRow(contrast_live_.ptr<float>(y), partner, w, slot[kSlotContrast]);
     if (use_brightness) {
       gatherRow(log_ratio_.ptr<float>(y), partner, w, slot[kSlotLogRatio]);
       gatherRow(gain_.ptr<float>(y), partner, w, slot[kSlotGain]);
@@ -298,6 +312,7 @@ void RobustStereoDetector::scorePairs(const cv::Mat& reference_planes) {
       chromaPartnerRow(planeRow(reference_planes, h, 0, y), planeRow(reference_planes, h, 1, y),
                        planeRow(reference_planes, h, 2, y), live, min_sum, inv_chroma, w, s);
     }
+    if (use_texture) textureRow(contrast_ref_.ptr<float>(y), slot[kSlotContrast], inv_texture, w, s);
     // Evidence: structure or colour changed by themselves. A lamp's pool
     // dims a wall and keeps its texture and colour; an object replaces
     // them, at least along its outline (clean() keeps a blob only with
@@ -541,6 +556,16 @@ Expected<RobustStereoDetector> RobustStereoDetector::create(const RobustAnomalyP
                      std::to_string(params.grow_threshold));
   if (params.min_seed_pixels < 1)
     return makeError("minimum seed pixels must be >= 1, got " + std::to_string(params.min_seed_pixels));
+  if (!(params.texture_threshold >= 0.0 && params.texture_threshold <= 10.0))
+    return makeError("texture threshold must be in [0, 10] (0 = off), got " +
+                     std::to_string(params.texture_threshold));
+  if (!(params.texture_offset >= 0.0 && params.texture_offset <= 255.0))
+    return makeError("texture offset must be in [0, 255], got " + std::to_string(params.texture_offset));
+  if (!(params.texture_floor > 0.0 && params.texture_floor <= 10.0))
+    return makeError("texture floor must be in (0, 10], got " + std::to_string(params.texture_floor));
+  if (params.wrap_columns < 0 || params.wrap_columns > 1024)
+    return makeError("wrap columns must be in 0..1024 (0 = the disparity bound), got " +
+                     std::to_string(params.wrap_columns));
   if (params.min_blob_area < 0)
     return makeError("minimum blob area must be >= 0, got " + std::to_string(params.min_blob_area));
   // Validate the DP costs at the largest range this detector may be given.
@@ -558,7 +583,9 @@ void RobustStereoDetector::prepare(const cv::Mat& live, const cv::Mat& reference
   CV_Assert(live.type() == reference.type() && live.size() == reference.size());
   CV_Assert(live.type() == CV_8UC3 || live.type() == CV_8UC1);
   CV_Assert(live.cols >= params_.normalise.window && live.rows >= 1);
-  ensureSymmetricRange(stereo_, active_max_disparity_, params_.stereo, params_.max_disparity, live.cols);
+  // D from the panorama's width, not the extended one.
+  ensureSymmetricRange(stereo_, active_max_disparity_, params_.stereo, params_.max_disparity,
+                       panorama_width_ > 0 ? panorama_width_ : live.cols);
   if (!normaliser_ || normaliser_->width() != live.cols || normaliser_->height() != live.rows) {
     normaliser_.emplace(live.cols, live.rows, params_.normalise);  // parameters checked by create()
     blob_stack_.reserve(live.total());
@@ -589,7 +616,7 @@ void RobustStereoDetector::prepare(const cv::Mat& live, const cv::Mat& reference
   pair_rows_.resize(static_cast<std::size_t>(kPairSlots) * static_cast<std::size_t>(live.cols));
   partner_.resize(static_cast<std::size_t>(live.cols));
   live_row_.resize(static_cast<std::size_t>(live.cols));
-  normalise(live, planes_live_, grey_live_, z_live_, z8_live_);
+  normalise(live, planes_live_, grey_live_, z_live_, z8_live_, contrast_live_);
   packed_live_.create(live.size(), CV_32SC1);
   for (int y = 0; y < live.rows; ++y) {
     auto* out = packed_live_.ptr<std::uint32_t>(y);
@@ -602,10 +629,14 @@ void RobustStereoDetector::prepare(const cv::Mat& live, const cv::Mat& reference
 }
 
 void RobustStereoDetector::normalise(const cv::Mat& image, cv::Mat& planes, cv::Mat& grey, cv::Mat& z,
-                                     cv::Mat& z8) {
+                                     cv::Mat& z8, cv::Mat& contrast) {
   splitPlanes(image, planes);
   toGrey(planes, image.channels(), grey);
-  normaliser_->apply(grey, z);
+  if (params_.texture_threshold > 0.0)
+    normaliser_->apply(grey, z, contrast, static_cast<float>(params_.texture_offset),
+                       static_cast<float>(params_.texture_floor));
+  else
+    normaliser_->apply(grey, z);
   z.convertTo(z8, CV_8U, params_.z_scale, 128.0);
 }
 
@@ -741,7 +772,8 @@ void RobustStereoDetector::estimateGain() {
 }
 
 void RobustStereoDetector::changeAgainst(const cv::Mat& live, const cv::Mat& reference, cv::Mat& change) {
-  normalise(reference, planes_ref_, grey_ref_, z_ref_, z8_ref_);
+  normalise(reference, planes_ref_, grey_ref_, z_ref_, z8_ref_, contrast_ref_);
+
   // Reference as the left image (docs/algorithms.md §6): d per reference
   // pixel, its partner at x - d in the live image.
   stereo_.compute(z8_ref_, z8_live_, disparity_, occluded_);
@@ -857,15 +889,76 @@ void RobustStereoDetector::clean(const cv::Mat& combined, cv::Mat& mask) {
   for (int i = 0; i < w * h; ++i) m[i] = m[i] == 2 ? 255 : 0;
 }
 
+namespace {
+
+// out = image with its last p columns before it and its first p after it:
+// the panorama's azimuth continued across the seam both ways.
+void wrapColumns(const cv::Mat& image, int p, cv::Mat& out) {
+  out.create(image.rows, image.cols + 2 * p, image.type());
+  const std::size_t pixel = image.elemSize();
+  const auto side = static_cast<std::size_t>(p) * pixel;
+  const auto row = static_cast<std::size_t>(image.cols) * pixel;
+  for (int y = 0; y < image.rows; ++y) {
+    const auto* in = image.ptr<std::uint8_t>(y);
+    auto* o = out.ptr<std::uint8_t>(y);
+    std::copy_n(in + row - side, side, o);
+    std::copy_n(in, row, o + side);
+    std::copy_n(in, side, o + side + row);
+  }
+}
+
+}  // namespace
+
+void RobustStereoDetector::chooseWrap(int width) {
+  panorama_width_ = width;
+  wrap_ = 0;
+  if (!params_.azimuth_wrap) return;
+  const int d = params_.max_disparity > 0 ? params_.max_disparity : defaultAnomalyDisparity(width);
+  wrap_ = std::min(width, params_.wrap_columns > 0 ? params_.wrap_columns : d);
+}
+
 void RobustStereoDetector::detect(const cv::Mat& live, const cv::Mat& reference, cv::Mat& mask) {
+  chooseWrap(live.cols);
+  if (wrap_ == 0) {
+    detectImages(live, reference, mask);
+    score_view_ = score_;
+    return;
+  }
+  wrapColumns(live, wrap_, wrap_live_);
+  wrapColumns(reference, wrap_, wrap_ref_);
+  detectImages(wrap_live_, wrap_ref_, wrap_mask_);
+  mask.create(live.size(), CV_8UC1);
+  wrap_mask_.colRange(wrap_, wrap_ + live.cols).copyTo(mask);
+  score_view_ = score_.colRange(wrap_, wrap_ + live.cols);
+}
+
+void RobustStereoDetector::detectBracketed(const cv::Mat& live, const cv::Mat& reference,
+                                           const cv::Mat& other_reference, cv::Mat& mask) {
+  CV_Assert(other_reference.type() == reference.type() && other_reference.size() == reference.size());
+  chooseWrap(live.cols);
+  if (wrap_ == 0) {
+    detectBracketedImages(live, reference, other_reference, mask);
+    score_view_ = score_;
+    return;
+  }
+  wrapColumns(live, wrap_, wrap_live_);
+  wrapColumns(reference, wrap_, wrap_ref_);
+  wrapColumns(other_reference, wrap_, wrap_other_);
+  detectBracketedImages(wrap_live_, wrap_ref_, wrap_other_, wrap_mask_);
+  mask.create(live.size(), CV_8UC1);
+  wrap_mask_.colRange(wrap_, wrap_ + live.cols).copyTo(mask);
+  score_view_ = score_.colRange(wrap_, wrap_ + live.cols);
+}
+
+void RobustStereoDetector::detectImages(const cv::Mat& live, const cv::Mat& reference, cv::Mat& mask) {
   prepare(live, reference);
   changeAgainst(live, reference, change_);
   if (colourSeeds()) colour_score_.copyTo(combined_colour_);
   clean(score_, mask);
 }
 
-void RobustStereoDetector::detectBracketed(const cv::Mat& live, const cv::Mat& reference,
-                                           const cv::Mat& other_reference, cv::Mat& mask) {
+void RobustStereoDetector::detectBracketedImages(const cv::Mat& live, const cv::Mat& reference,
+                                                 const cv::Mat& other_reference, cv::Mat& mask) {
   CV_Assert(other_reference.type() == reference.type() && other_reference.size() == reference.size());
   prepare(live, reference);
   reuse_gain_ = false;

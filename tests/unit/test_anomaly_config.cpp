@@ -75,6 +75,11 @@ TEST(AnomalyConfig, ShippedFileEqualsTheBuiltInDefaults) {
   EXPECT_EQ(b.min_seed_pixels, db.min_seed_pixels);
   EXPECT_EQ(b.grow_into_bottom_rows, db.grow_into_bottom_rows);
   EXPECT_DOUBLE_EQ(b.colour_seed_threshold, db.colour_seed_threshold);
+  EXPECT_EQ(b.azimuth_wrap, db.azimuth_wrap);
+  EXPECT_EQ(b.wrap_columns, db.wrap_columns);
+  EXPECT_DOUBLE_EQ(b.texture_threshold, db.texture_threshold);
+  EXPECT_DOUBLE_EQ(b.texture_offset, db.texture_offset);
+  EXPECT_DOUBLE_EQ(b.texture_floor, db.texture_floor);
   EXPECT_EQ(r->tracker.particles, d.tracker.particles);
   EXPECT_EQ(r->tracker.window, d.tracker.window);
   EXPECT_DOUBLE_EQ(r->tracker.roulette_fraction, d.tracker.roulette_fraction);

@@ -245,9 +245,14 @@ TEST(RobustAnomaly, NoAllocationPerFrame) {
 // non-occluded.
 TEST(RobustAnomaly, MiddleburyParallaxPairFlagsAtMostOnePercent) {
   VIGIL_REQUIRE_SHARED_DATA(data, "middlebury-v2");
+  // A stereo pair is not a panorama: its left and right borders do not
+  // meet, so the azimuth wrap is off (with it, 1.34 % / 2.87 % flagged
+  // along the borders).
+  RobustAnomalyParams params;
+  params.azimuth_wrap = false;
   for (const char* scene : {"tsukuba", "venus"}) {
     const StereoPair p = loadStereoPair(data / scene);
-    RobustStereoDetector detector = makeRobust();
+    RobustStereoDetector detector = makeRobust(params);
     cv::Mat mask;
     detector.detect(p.right, p.left, mask);
     const double flagged = 100.0 * cv::countNonZero(mask) / cv::countNonZero(p.nonocc == 255);
@@ -260,7 +265,9 @@ TEST(RobustAnomaly, MiddleburyParallaxPairFlagsAtMostOnePercent) {
 TEST(RobustAnomaly, MiddleburyPastedBoxIsPartlyFound) {
   VIGIL_REQUIRE_SHARED_DATA(data, "middlebury-v2");
   const StereoPair p = loadStereoPair(data / "tsukuba");
-  RobustStereoDetector detector = makeRobust();
+  RobustAnomalyParams params;
+  params.azimuth_wrap = false;  // not a panorama (MiddleburyParallaxPairFlagsAtMostOnePercent)
+  RobustStereoDetector detector = makeRobust(params);
   const cv::Rect box(150, 120, 60, 40);
   cv::Mat mask;
   detector.detect(withBox(p.right, box, 5), p.left, mask);
@@ -276,9 +283,9 @@ TEST(RobustAnomaly, MiddleburyPastedBoxIsPartlyFound) {
   // no box: 0.59 % of the non-occluded pixels).
   const cv::Rect band(box.x - 4, box.y - 4, box.width + 8, box.height + 8);
   cv::Mat alone;
-  makeRobust().detect(p.right, p.left, alone);
-  std::printf("  within 4 px of the box %d, beyond %d, parallax alone %d\n", outside(mask, box) - outside(mask, band),
-              outside(mask, band), cv::countNonZero(alone));
+  makeRobust(params).detect(p.right, p.left, alone);
+  std::printf("  within 4 px of the box %d, beyond %d, parallax alone %d\n",
+              outside(mask, box) - outside(mask, band), outside(mask, band), cv::countNonZero(alone));
   EXPECT_LE(outside(mask, band), cv::countNonZero(alone) + box.area() / 20);
   EXPECT_LE(outside(mask, box) - outside(mask, band), box.area() / 8);
 }

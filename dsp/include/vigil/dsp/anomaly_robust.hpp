@@ -72,6 +72,23 @@ struct RobustAnomalyParams {
   // (measured: with chroma_min_sum 60 the partner alone flagged the office
   // carpet and Tsukuba's dark parallax regions).
   bool chroma_neighbourhood = true;
+  // Texture change (ours): per matched pair |c_ref - c_live| / (c_ref +
+  // c_live) of the local contrast c = max(sigma / (mu + texture_offset),
+  // texture_floor), sigma and mu the grey level's over the normalisation
+  // window: a gain that is locally constant cancels in sigma / mu, and,
+  // unlike the structure term, the DP cannot align it away pixel by pixel
+  // (a flat object before a patterned carpet matches the carpet's flat
+  // spots; its window's contrast stays low against the carpet's). The
+  // floor keeps flat walls and sensor noise at one value. Only texture
+  // lost counts (textureRow). The value at which the score reaches 1; 0 =
+  // no texture term. Measured on the simulated exports (docs/anomaly.md
+  // "Robust"): at 1.5 with floor 0.08 the lab total fell 0.56 -> 0.53 with
+  // the dim / lamp-off false-alarm images at most 4.5 %; at 1.0 it was 0.52
+  // but 6.5 % / 8.9 % of the lab / office dim frames (the patrol's first
+  // metre, off the route) flagged; at 0.5-0.7 20-30 %.
+  double texture_threshold = 1.5;
+  double texture_offset = 8.0;
+  double texture_floor = 0.08;
   // Brightness change beyond the light (ours): per matched pair the log
   // ratio L = ln((grey_live + 8) / (grey_ref + 8)), minus the gain field G
   // that the lighting explains. G is the median of L per gain_cell x
@@ -136,6 +153,17 @@ struct RobustAnomalyParams {
   // smaller of the two references') exceeds this also seeds; 0 = colour
   // never seeds.
   double colour_seed_threshold = 0.0;
+  // The panorama is 360 degrees: its last column is next to its first. With
+  // azimuth_wrap the images are extended on both sides by wrap_columns
+  // columns from the other side (0 = the disparity bound D) before every
+  // stage, and the mask is cropped back after. Without it an object cut by
+  // the seam is two halves at the image borders, where the DP leaves up to
+  // D border pixels unmatched at no cost (an object there is "explained"
+  // as unmatched) and each half is a smaller blob with fewer seeds. Costs
+  // (width + 2 * wrap_columns) / width of the time. Off for images that are
+  // not panoramas (a stereo pair's borders do not meet).
+  bool azimuth_wrap = true;
+  int wrap_columns = 0;
 };
 
 class RobustStereoDetector final : public AnomalyDetector {
@@ -159,10 +187,20 @@ class RobustStereoDetector final : public AnomalyDetector {
   int effectiveMaxDisparity() const { return active_max_disparity_; }
   // The change score (CV_32FC1, live coordinates, > 1 = change) against the
   // last reference compared, for display and tuning.
-  const cv::Mat& score() const { return score_; }
+  const cv::Mat& score() const { return score_view_; }
 
  private:
   RobustAnomalyParams params_;
+  // Azimuth wrap: the images extended by wrap_ columns either side, the
+  // mask before cropping, and the live width the disparity bound is taken
+  // from (the extended width would give a larger default D).
+  int wrap_ = 0;
+  int panorama_width_ = 0;
+  cv::Mat wrap_live_;
+  cv::Mat wrap_ref_;
+  cv::Mat wrap_other_;
+  cv::Mat wrap_mask_;
+  cv::Mat score_view_;  // score_, cropped to the live columns
   DpStereo stereo_;
   int active_max_disparity_ = 0;               // the D stereo_ was built with; 0 = not yet
   std::optional<PatchNormaliser> normaliser_;  // built at the first size
@@ -175,6 +213,8 @@ class RobustStereoDetector final : public AnomalyDetector {
   cv::Mat z8_ref_;
   cv::Mat grey_live_;
   cv::Mat grey_ref_;
+  cv::Mat contrast_live_;  // the texture term's local contrast (texture_threshold > 0 only)
+  cv::Mat contrast_ref_;
   cv::Mat log_ratio_;        // CV_32FC1, live coordinates; NaN where unmatched
   cv::Mat gain_;             // CV_32FC1, the lighting's share of log_ratio_
   bool reuse_gain_ = false;  // detectBracketed's second reference: gain_ and gain_k_ as they are
@@ -210,6 +250,7 @@ class RobustStereoDetector final : public AnomalyDetector {
     kSlotScore,
     kSlotEvidence,
     kSlotColour,
+    kSlotContrast,
     kPairSlots
   };
   std::vector<float> pair_rows_;         // kPairSlots x width
@@ -227,8 +268,15 @@ class RobustStereoDetector final : public AnomalyDetector {
   std::vector<std::int32_t> blob_pixels_;
 
   RobustStereoDetector(const RobustAnomalyParams& params, DpStereo stereo);
+  // detect() and detectBracketed() on images as they are (extended or not).
+  void detectImages(const cv::Mat& live, const cv::Mat& reference, cv::Mat& mask);
+  void detectBracketedImages(const cv::Mat& live, const cv::Mat& reference, const cv::Mat& other_reference,
+                             cv::Mat& mask);
+  // Sets wrap_ for this width (0 = no wrap).
+  void chooseWrap(int width);
   void prepare(const cv::Mat& live, const cv::Mat& reference);
-  void normalise(const cv::Mat& image, cv::Mat& planes, cv::Mat& grey, cv::Mat& z, cv::Mat& z8);
+  void normalise(const cv::Mat& image, cv::Mat& planes, cv::Mat& grey, cv::Mat& z, cv::Mat& z8,
+                 cv::Mat& contrast);
   // The per-pair scores of live against the reference last normalised
   // (pair_score_, pair_colour_, evidence_).
   template <int C>
