@@ -60,6 +60,22 @@ void toGrey(const cv::Mat& planes, int channels, cv::Mat& grey) {
   }
 }
 
+// out = image with its last p columns before it and its first p after it:
+// the panorama's azimuth continued across the seam both ways.
+void wrapColumns(const cv::Mat& image, int p, cv::Mat& out) {
+  out.create(image.rows, image.cols + 2 * p, image.type());
+  const std::size_t pixel = image.elemSize();
+  const auto side = static_cast<std::size_t>(p) * pixel;
+  const auto row = static_cast<std::size_t>(image.cols) * pixel;
+  for (int y = 0; y < image.rows; ++y) {
+    const auto* in = image.ptr<std::uint8_t>(y);
+    auto* o = out.ptr<std::uint8_t>(y);
+    std::copy_n(in + row - side, side, o);
+    std::copy_n(in, row, o + side);
+    std::copy_n(in, side, o + side + row);
+  }
+}
+
 // c ? a : b on the bits: a select the vectoriser takes. A ternary on floats
 // becomes a branch around a trapping operation (the product, the quotient)
 // that GCC will not if-convert under -ftrapping-math ("control flow in
@@ -98,13 +114,20 @@ void toChroma(const cv::Mat& planes, int min_sum, cv::Mat& chroma) {
               planes.cols, chroma.ptr<float>(y), chroma.ptr<float>(h + y), chroma.ptr<float>(2 * h + y));
 }
 
+// The live column x - d brought into 0..w-1 across the panorama's seam (the
+// DP ran on images extended in azimuth, so a partner may lie beyond either
+// border); without the wrap it is in range already.
+inline int wrapColumn(int x, int w) {
+  x += w & -static_cast<int>(x < 0);  // selects, branch-free
+  return x - (w & -static_cast<int>(x >= w));
+}
+
 // The live pixel of each reference pixel: x - d, or x itself where the DP
 // left the reference pixel unmatched (a safe index, whose scores are
 // computed and dropped).
 void partnerRow(const std::uint8_t* __restrict occ, const std::int16_t* __restrict d, int w,
                 std::int32_t* __restrict partner) {
-  for (int x = 0; x < w; ++x)
-    partner[x] = x - (d[x] & -static_cast<int>(occ[x] == 0));  // a select, branch-free
+  for (int x = 0; x < w; ++x) partner[x] = wrapColumn(x - (d[x] & -static_cast<int>(occ[x] == 0)), w);
 }
 
 // dst[x] = src[partner[x]]: the live side in reference order.
@@ -583,9 +606,7 @@ void RobustStereoDetector::prepare(const cv::Mat& live, const cv::Mat& reference
   CV_Assert(live.type() == reference.type() && live.size() == reference.size());
   CV_Assert(live.type() == CV_8UC3 || live.type() == CV_8UC1);
   CV_Assert(live.cols >= params_.normalise.window && live.rows >= 1);
-  // D from the panorama's width, not the extended one.
-  ensureSymmetricRange(stereo_, active_max_disparity_, params_.stereo, params_.max_disparity,
-                       panorama_width_ > 0 ? panorama_width_ : live.cols);
+  ensureSymmetricRange(stereo_, active_max_disparity_, params_.stereo, params_.max_disparity, live.cols);
   if (!normaliser_ || normaliser_->width() != live.cols || normaliser_->height() != live.rows) {
     normaliser_.emplace(live.cols, live.rows, params_.normalise);  // parameters checked by create()
     blob_stack_.reserve(live.total());
@@ -617,6 +638,7 @@ void RobustStereoDetector::prepare(const cv::Mat& live, const cv::Mat& reference
   partner_.resize(static_cast<std::size_t>(live.cols));
   live_row_.resize(static_cast<std::size_t>(live.cols));
   normalise(live, planes_live_, grey_live_, z_live_, z8_live_, contrast_live_);
+  if (wrap_ > 0) wrapColumns(z8_live_, wrap_, wrap_live_);
   packed_live_.create(live.size(), CV_32SC1);
   for (int y = 0; y < live.rows; ++y) {
     auto* out = packed_live_.ptr<std::uint32_t>(y);
@@ -776,7 +798,22 @@ void RobustStereoDetector::changeAgainst(const cv::Mat& live, const cv::Mat& ref
 
   // Reference as the left image (docs/algorithms.md §6): d per reference
   // pixel, its partner at x - d in the live image.
-  stereo_.compute(z8_ref_, z8_live_, disparity_, occluded_);
+  if (wrap_ > 0) {
+    // Over the seam: the DP on both images extended by wrap_ columns from
+    // the other side, its output cropped back to the panorama's columns
+    // (partners beyond the border wrap, partnerRow). The other stages run
+    // on the panorama itself: the normalisation wraps by itself, and the
+    // window means, the opening and the blobs are cut at the border as
+    // before (extending every stage cost 9 % of the time, not 4.5 %).
+    wrapColumns(z8_ref_, wrap_, wrap_ref_);
+    stereo_.compute(wrap_ref_, wrap_live_, wrap_disparity_, wrap_occluded_);
+    disparity_.create(live.size(), CV_16SC1);
+    occluded_.create(live.size(), CV_8UC1);
+    wrap_disparity_.colRange(wrap_, wrap_ + live.cols).copyTo(disparity_);
+    wrap_occluded_.colRange(wrap_, wrap_ + live.cols).copyTo(occluded_);
+  } else {
+    stereo_.compute(z8_ref_, z8_live_, disparity_, occluded_);
+  }
   if ((params_.brightness_threshold > 0.0 || params_.colour_threshold > 0.0) && !reuse_gain_) {
     // Log ratio of every matched pair, at the live pixel.
     for (int y = 0; y < live.rows; ++y) {
@@ -788,7 +825,7 @@ void RobustStereoDetector::changeAgainst(const cv::Mat& live, const cv::Mat& ref
       std::fill(lr, lr + live.cols, std::numeric_limits<float>::quiet_NaN());
       for (int x = 0; x < live.cols; ++x) {
         if (occ[x] != 0) continue;
-        const int xl = x - d[x];
+        const int xl = wrapColumn(x - d[x], live.cols);
         lr[xl] = kLogOffset[gl[xl]] - kLogOffset[gr[x]];
       }
     }
@@ -889,28 +926,7 @@ void RobustStereoDetector::clean(const cv::Mat& combined, cv::Mat& mask) {
   for (int i = 0; i < w * h; ++i) m[i] = m[i] == 2 ? 255 : 0;
 }
 
-namespace {
-
-// out = image with its last p columns before it and its first p after it:
-// the panorama's azimuth continued across the seam both ways.
-void wrapColumns(const cv::Mat& image, int p, cv::Mat& out) {
-  out.create(image.rows, image.cols + 2 * p, image.type());
-  const std::size_t pixel = image.elemSize();
-  const auto side = static_cast<std::size_t>(p) * pixel;
-  const auto row = static_cast<std::size_t>(image.cols) * pixel;
-  for (int y = 0; y < image.rows; ++y) {
-    const auto* in = image.ptr<std::uint8_t>(y);
-    auto* o = out.ptr<std::uint8_t>(y);
-    std::copy_n(in + row - side, side, o);
-    std::copy_n(in, row, o + side);
-    std::copy_n(in, side, o + side + row);
-  }
-}
-
-}  // namespace
-
 void RobustStereoDetector::chooseWrap(int width) {
-  panorama_width_ = width;
   wrap_ = 0;
   if (!params_.azimuth_wrap) return;
   const int d = params_.max_disparity > 0 ? params_.max_disparity : defaultAnomalyDisparity(width);
@@ -919,35 +935,14 @@ void RobustStereoDetector::chooseWrap(int width) {
 
 void RobustStereoDetector::detect(const cv::Mat& live, const cv::Mat& reference, cv::Mat& mask) {
   chooseWrap(live.cols);
-  if (wrap_ == 0) {
-    detectImages(live, reference, mask);
-    score_view_ = score_;
-    return;
-  }
-  wrapColumns(live, wrap_, wrap_live_);
-  wrapColumns(reference, wrap_, wrap_ref_);
-  detectImages(wrap_live_, wrap_ref_, wrap_mask_);
-  mask.create(live.size(), CV_8UC1);
-  wrap_mask_.colRange(wrap_, wrap_ + live.cols).copyTo(mask);
-  score_view_ = score_.colRange(wrap_, wrap_ + live.cols);
+  detectImages(live, reference, mask);
 }
 
 void RobustStereoDetector::detectBracketed(const cv::Mat& live, const cv::Mat& reference,
                                            const cv::Mat& other_reference, cv::Mat& mask) {
   CV_Assert(other_reference.type() == reference.type() && other_reference.size() == reference.size());
   chooseWrap(live.cols);
-  if (wrap_ == 0) {
-    detectBracketedImages(live, reference, other_reference, mask);
-    score_view_ = score_;
-    return;
-  }
-  wrapColumns(live, wrap_, wrap_live_);
-  wrapColumns(reference, wrap_, wrap_ref_);
-  wrapColumns(other_reference, wrap_, wrap_other_);
-  detectBracketedImages(wrap_live_, wrap_ref_, wrap_other_, wrap_mask_);
-  mask.create(live.size(), CV_8UC1);
-  wrap_mask_.colRange(wrap_, wrap_ + live.cols).copyTo(mask);
-  score_view_ = score_.colRange(wrap_, wrap_ + live.cols);
+  detectBracketedImages(live, reference, other_reference, mask);
 }
 
 void RobustStereoDetector::detectImages(const cv::Mat& live, const cv::Mat& reference, cv::Mat& mask) {

@@ -154,14 +154,14 @@ struct RobustAnomalyParams {
   // never seeds.
   double colour_seed_threshold = 0.0;
   // The panorama is 360 degrees: its last column is next to its first. With
-  // azimuth_wrap the images are extended on both sides by wrap_columns
-  // columns from the other side (0 = the disparity bound D) before every
-  // stage, and the mask is cropped back after. Without it an object cut by
-  // the seam is two halves at the image borders, where the DP leaves up to
-  // D border pixels unmatched at no cost (an object there is "explained"
-  // as unmatched) and each half is a smaller blob with fewer seeds. Costs
-  // (width + 2 * wrap_columns) / width of the time. Off for images that are
-  // not panoramas (a stereo pair's borders do not meet).
+  // azimuth_wrap the DP matches the images extended on both sides by
+  // wrap_columns columns from the other side (0 = the disparity bound D),
+  // and its disparities are cropped back (a partner beyond the border
+  // wraps). Without it the DP leaves up to D border pixels unmatched at no
+  // cost, so an object cut by the seam is "explained" as unmatched there.
+  // The DP then costs (width + 2 * wrap_columns) / width of its time. Off
+  // for images that are not panoramas (a stereo pair's borders do not
+  // meet).
   bool azimuth_wrap = true;
   int wrap_columns = 0;
 };
@@ -187,20 +187,17 @@ class RobustStereoDetector final : public AnomalyDetector {
   int effectiveMaxDisparity() const { return active_max_disparity_; }
   // The change score (CV_32FC1, live coordinates, > 1 = change) against the
   // last reference compared, for display and tuning.
-  const cv::Mat& score() const { return score_view_; }
+  const cv::Mat& score() const { return score_; }
 
  private:
   RobustAnomalyParams params_;
-  // Azimuth wrap: the images extended by wrap_ columns either side, the
-  // mask before cropping, and the live width the disparity bound is taken
-  // from (the extended width would give a larger default D).
+  // Azimuth wrap: the DP's inputs extended by wrap_ columns either side and
+  // its output before cropping.
   int wrap_ = 0;
-  int panorama_width_ = 0;
   cv::Mat wrap_live_;
   cv::Mat wrap_ref_;
-  cv::Mat wrap_other_;
-  cv::Mat wrap_mask_;
-  cv::Mat score_view_;  // score_, cropped to the live columns
+  cv::Mat wrap_disparity_;
+  cv::Mat wrap_occluded_;
   DpStereo stereo_;
   int active_max_disparity_ = 0;               // the D stereo_ was built with; 0 = not yet
   std::optional<PatchNormaliser> normaliser_;  // built at the first size
