@@ -14,8 +14,9 @@
 //  3. Per matched pair a change score: |z_ref - z_live| (structure) plus, for
 //     pixels bright enough in both, the L1 distance of their rg chromaticity
 //     (colour without brightness, so a grey wall in front of a red suitcase
-//     is found while a dimmed wall is not), each divided by its threshold,
-//     averaged over a small window; above 1 is a change.
+//     is found while a dimmed wall is not), plus the local texture (sigma /
+//     mu) the live pixel lost, each divided by its threshold, averaged over
+//     a small window; above 1 is a change. The DP wraps in azimuth.
 //  4. With two bracketing references (detectBracketed), a live pixel is a
 //     change only if it is one against both: what the robot's view differs
 //     by from one reference alone (a misaligned reference, the far side of
@@ -82,10 +83,11 @@ struct RobustAnomalyParams {
   // floor keeps flat walls and sensor noise at one value. Only texture
   // lost counts (textureRow). The value at which the score reaches 1; 0 =
   // no texture term. Measured on the simulated exports (docs/anomaly.md
-  // "Robust"): at 1.5 with floor 0.08 the lab total fell 0.56 -> 0.53 with
-  // the dim / lamp-off false-alarm images at most 4.5 %; at 1.0 it was 0.52
-  // but 6.5 % / 8.9 % of the lab / office dim frames (the patrol's first
-  // metre, off the route) flagged; at 0.5-0.7 20-30 %.
+  // "Recall"): at 1.5 with floor 0.08 the lab total fell 0.56 -> 0.53 (0.52
+  // with the DP's azimuth wrap) with the dim / lamp-off false-alarm images
+  // at most 4.5 %; at 1.0 it was 0.52 (without the wrap) but 6.5 % / 8.9 %
+  // of the lab / office dim frames (the patrol's first metre, off the
+  // route) flagged; at 0.5 / 0.7 up to 36 % / 22 %.
   double texture_threshold = 1.5;
   double texture_offset = 8.0;
   double texture_floor = 0.08;
