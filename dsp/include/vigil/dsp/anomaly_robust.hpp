@@ -87,8 +87,10 @@ struct RobustAnomalyParams {
   // with the DP's azimuth wrap) with the dim / lamp-off false-alarm images
   // at most 4.5 %; at 1.0 it was 0.52 (without the wrap) but 6.5 % / 8.9 %
   // of the lab / office dim frames (the patrol's first metre, off the
-  // route) flagged; at 0.5 / 0.7 up to 36 % / 22 %.
-  double texture_threshold = 1.5;
+  // route) flagged; at 0.5 / 0.7 up to 36 % / 22 %. Off by default: at 1.5
+  // the closed loop's anomaly-free lab patrol, seed 6, alarmed once on the
+  // floor (test_sim_anomaly, NoAlarmsWithoutAnomalies).
+  double texture_threshold = 0.0;
   double texture_offset = 8.0;
   double texture_floor = 0.08;
   // Brightness change beyond the light (ours): per matched pair the log
