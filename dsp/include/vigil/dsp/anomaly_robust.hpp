@@ -14,8 +14,9 @@
 //  3. Per matched pair a change score: |z_ref - z_live| (structure) plus, for
 //     pixels bright enough in both, the L1 distance of their rg chromaticity
 //     (colour without brightness, so a grey wall in front of a red suitcase
-//     is found while a dimmed wall is not), each divided by its threshold,
-//     averaged over a small window; above 1 is a change.
+//     is found while a dimmed wall is not), plus the local texture (sigma /
+//     mu) the live pixel lost, each divided by its threshold, averaged over
+//     a small window; above 1 is a change. The DP wraps in azimuth.
 //  4. With two bracketing references (detectBracketed), a live pixel is a
 //     change only if it is one against both: what the robot's view differs
 //     by from one reference alone (a misaligned reference, the far side of
@@ -72,6 +73,26 @@ struct RobustAnomalyParams {
   // (measured: with chroma_min_sum 60 the partner alone flagged the office
   // carpet and Tsukuba's dark parallax regions).
   bool chroma_neighbourhood = true;
+  // Texture change (ours): per matched pair |c_ref - c_live| / (c_ref +
+  // c_live) of the local contrast c = max(sigma / (mu + texture_offset),
+  // texture_floor), sigma and mu the grey level's over the normalisation
+  // window: a gain that is locally constant cancels in sigma / mu, and,
+  // unlike the structure term, the DP cannot align it away pixel by pixel
+  // (a flat object before a patterned carpet matches the carpet's flat
+  // spots; its window's contrast stays low against the carpet's). The
+  // floor keeps flat walls and sensor noise at one value. Only texture
+  // lost counts (textureRow). The value at which the score reaches 1; 0 =
+  // no texture term. Measured on the simulated exports (docs/anomaly.md
+  // "Recall"): at 1.5 with floor 0.08 the lab total fell 0.56 -> 0.53 (0.52
+  // with the DP's azimuth wrap) with the dim / lamp-off false-alarm images
+  // at most 4.5 %; at 1.0 it was 0.52 (without the wrap) but 6.5 % / 8.9 %
+  // of the lab / office dim frames (the patrol's first metre, off the
+  // route) flagged; at 0.5 / 0.7 up to 36 % / 22 %. Off by default: at 1.5
+  // the closed loop's anomaly-free lab patrol, seed 6, alarmed once on the
+  // floor (test_sim_anomaly, NoAlarmsWithoutAnomalies).
+  double texture_threshold = 0.0;
+  double texture_offset = 8.0;
+  double texture_floor = 0.08;
   // Brightness change beyond the light (ours): per matched pair the log
   // ratio L = ln((grey_live + 8) / (grey_ref + 8)), minus the gain field G
   // that the lighting explains. G is the median of L per gain_cell x
@@ -136,6 +157,17 @@ struct RobustAnomalyParams {
   // smaller of the two references') exceeds this also seeds; 0 = colour
   // never seeds.
   double colour_seed_threshold = 0.0;
+  // The panorama is 360 degrees: its last column is next to its first. With
+  // azimuth_wrap the DP matches the images extended on both sides by
+  // wrap_columns columns from the other side (0 = the disparity bound D),
+  // and its disparities are cropped back (a partner beyond the border
+  // wraps). Without it the DP leaves up to D border pixels unmatched at no
+  // cost, so an object cut by the seam is "explained" as unmatched there.
+  // The DP then costs (width + 2 * wrap_columns) / width of its time. Off
+  // for images that are not panoramas (a stereo pair's borders do not
+  // meet).
+  bool azimuth_wrap = true;
+  int wrap_columns = 0;
 };
 
 class RobustStereoDetector final : public AnomalyDetector {
@@ -163,6 +195,13 @@ class RobustStereoDetector final : public AnomalyDetector {
 
  private:
   RobustAnomalyParams params_;
+  // Azimuth wrap: the DP's inputs extended by wrap_ columns either side and
+  // its output before cropping.
+  int wrap_ = 0;
+  cv::Mat wrap_live_;
+  cv::Mat wrap_ref_;
+  cv::Mat wrap_disparity_;
+  cv::Mat wrap_occluded_;
   DpStereo stereo_;
   int active_max_disparity_ = 0;               // the D stereo_ was built with; 0 = not yet
   std::optional<PatchNormaliser> normaliser_;  // built at the first size
@@ -175,6 +214,8 @@ class RobustStereoDetector final : public AnomalyDetector {
   cv::Mat z8_ref_;
   cv::Mat grey_live_;
   cv::Mat grey_ref_;
+  cv::Mat contrast_live_;  // the texture term's local contrast (texture_threshold > 0 only)
+  cv::Mat contrast_ref_;
   cv::Mat log_ratio_;        // CV_32FC1, live coordinates; NaN where unmatched
   cv::Mat gain_;             // CV_32FC1, the lighting's share of log_ratio_
   bool reuse_gain_ = false;  // detectBracketed's second reference: gain_ and gain_k_ as they are
@@ -210,6 +251,7 @@ class RobustStereoDetector final : public AnomalyDetector {
     kSlotScore,
     kSlotEvidence,
     kSlotColour,
+    kSlotContrast,
     kPairSlots
   };
   std::vector<float> pair_rows_;         // kPairSlots x width
@@ -227,8 +269,15 @@ class RobustStereoDetector final : public AnomalyDetector {
   std::vector<std::int32_t> blob_pixels_;
 
   RobustStereoDetector(const RobustAnomalyParams& params, DpStereo stereo);
+  // detect() and detectBracketed() on images as they are (extended or not).
+  void detectImages(const cv::Mat& live, const cv::Mat& reference, cv::Mat& mask);
+  void detectBracketedImages(const cv::Mat& live, const cv::Mat& reference, const cv::Mat& other_reference,
+                             cv::Mat& mask);
+  // Sets wrap_ for this width (0 = no wrap).
+  void chooseWrap(int width);
   void prepare(const cv::Mat& live, const cv::Mat& reference);
-  void normalise(const cv::Mat& image, cv::Mat& planes, cv::Mat& grey, cv::Mat& z, cv::Mat& z8);
+  void normalise(const cv::Mat& image, cv::Mat& planes, cv::Mat& grey, cv::Mat& z, cv::Mat& z8,
+                 cv::Mat& contrast);
   // The per-pair scores of live against the reference last normalised
   // (pair_score_, pair_colour_, evidence_).
   template <int C>
