@@ -80,11 +80,24 @@ void SimAnomalyScorer::addFrame(double t_s, const drivers::sim::Pose2D& pose, co
   cv::compare(truth, 128, anomalous_, cv::CMP_GT);
   const int blobs = cv::connectedComponentsWithStats(anomalous_, labels_, stats_, centroids_, 8, CV_32S);
   const float w = static_cast<float>(truth.cols);
-  std::optional<double> best_error;
-  int best_object = -1;
-  bool estimate_on_blob = false;
+  const auto wrappedDx = [w](double a, double b) {
+    double dx = a - b;
+    if (dx > 0.5 * w) dx -= w;
+    if (dx < -0.5 * w) dx += w;
+    return dx;
+  };
+  const int person = [&] {
+    for (std::size_t i = 0; i < objects_.size(); ++i)
+      if (is_person_[i]) return static_cast<int>(i);
+    return -1;
+  }();
+  blob_object_.assign(static_cast<std::size_t>(std::max(blobs, 1)), -1);
+  // The person's centroid: all its truth pixels (it may be cut in several
+  // blobs by what stands in front of it), x averaged across the seam.
+  double person_area = 0.0, person_dx = 0.0, person_y = 0.0, person_x0 = -1.0;
   for (int b = 1; b < blobs; ++b) {
-    if (stats_.at<int>(b, cv::CC_STAT_AREA) < params_.min_visible_pixels) continue;
+    const int area = stats_.at<int>(b, cv::CC_STAT_AREA);
+    if (area < params_.min_visible_pixels) continue;
     const double cx = centroids_.at<double>(b, 0);
     const double cy = centroids_.at<double>(b, 1);
     int object = -1;
@@ -96,28 +109,68 @@ void SimAnomalyScorer::addFrame(double t_s, const drivers::sim::Pose2D& pose, co
         object = static_cast<int>(i);
       }
     }
+    blob_object_[static_cast<std::size_t>(b)] = object;
     if (object >= 0) {
       Object& o = objects_[static_cast<std::size_t>(object)];
       if (!o.first_visible_s) o.first_visible_s = t_s;
       o.last_visible_s = t_s;
     }
-    if (!status.track_confirmed) continue;
-    // Tracking error (§5): the estimate against the nearest blob's centroid,
-    // x wrapped in azimuth.
-    float dx = std::abs(status.estimate.x_px - static_cast<float>(cx));
-    dx = std::min(dx, w - dx);
-    const double error = std::hypot(dx, status.estimate.y_px - cy);
-    if (!best_error || error < *best_error) {
-      best_error = error;
-      best_object = object;
-      // "Locked": the estimate on the blob, give or take half a window.
-      const cv::Rect box(stats_.at<int>(b, cv::CC_STAT_LEFT) - 12, stats_.at<int>(b, cv::CC_STAT_TOP) - 12,
-                         stats_.at<int>(b, cv::CC_STAT_WIDTH) + 25,
-                         stats_.at<int>(b, cv::CC_STAT_HEIGHT) + 25);
-      estimate_on_blob = box.contains(
-          cv::Point(static_cast<int>(status.estimate.x_px), static_cast<int>(status.estimate.y_px)));
+    if (object >= 0 && object == person) {
+      if (person_x0 < 0.0) person_x0 = cx;
+      person_dx += area * wrappedDx(cx, person_x0);
+      person_y += area * cy;
+      person_area += area;
     }
   }
+  FrameRow row;
+  row.t_s = t_s;
+  row.confirmed = status.track_confirmed;
+  row.estimate_x = status.estimate.x_px;
+  row.estimate_y = status.estimate.y_px;
+  row.weight_share = status.estimate.weight_share;
+  row.window_pixels = status.estimate.anomaly_pixels;
+  row.mask_pixels = status.anomaly_pixels;
+  row.mask_on_truth = static_cast<int>(errors.truth_pixels - errors.fn);
+  row.person_pixels = static_cast<int>(person_area);
+  if (person_area > 0.0) {
+    row.person_x = std::fmod(person_x0 + person_dx / person_area + w, static_cast<double>(w));
+    row.person_y = person_y / person_area;
+  }
+
+  std::optional<double> best_error;
+  int best_object = -1;
+  bool estimate_on_blob = false;
+  if (status.track_confirmed) {
+    for (int b = 1; b < blobs; ++b) {
+      if (stats_.at<int>(b, cv::CC_STAT_AREA) < params_.min_visible_pixels) continue;
+      // Tracking error (§5): the estimate against the nearest blob's
+      // centroid, x wrapped in azimuth.
+      const double dx = wrappedDx(status.estimate.x_px, centroids_.at<double>(b, 0));
+      const double error = std::hypot(dx, status.estimate.y_px - centroids_.at<double>(b, 1));
+      if (!best_error || error < *best_error) {
+        best_error = error;
+        best_object = blob_object_[static_cast<std::size_t>(b)];
+        // "Locked": the estimate on the blob, give or take half a window.
+        const cv::Rect box(stats_.at<int>(b, cv::CC_STAT_LEFT) - 12, stats_.at<int>(b, cv::CC_STAT_TOP) - 12,
+                           stats_.at<int>(b, cv::CC_STAT_WIDTH) + 25,
+                           stats_.at<int>(b, cv::CC_STAT_HEIGHT) + 25);
+        estimate_on_blob = box.contains(
+            cv::Point(static_cast<int>(status.estimate.x_px), static_cast<int>(status.estimate.y_px)));
+      }
+    }
+  }
+  row.nearest_object = best_object;
+  if (best_error) row.nearest_error_px = *best_error;
+  // The figure: while the track is on the person (its nearest truth
+  // blob is the person's), the distance to the person's centroid.
+  if (best_error && best_object >= 0 && best_object == person && person_area > 0.0) {
+    const double error =
+        std::hypot(wrappedDx(status.estimate.x_px, row.person_x), status.estimate.y_px - row.person_y);
+    person_error_sum_ += error;
+    ++person_error_n_;
+    row.person_error_px = error;
+  }
+  rows_.push_back(row);
   if (!status.track_confirmed) return;
   if (!best_error) {
     ++confirmed_without_truth_;
@@ -163,6 +216,30 @@ std::optional<double> SimAnomalyScorer::meanTrackingErrorPx() const {
   return track_error_sum_ / track_error_n_;
 }
 
+std::optional<double> SimAnomalyScorer::meanPersonErrorPx() const {
+  if (person_error_n_ == 0) return std::nullopt;
+  return person_error_sum_ / person_error_n_;
+}
+
+std::optional<double> SimAnomalyScorer::lockSeconds(std::string_view kind) const {
+  for (const Object& o : objects_)
+    if (o.kind == kind) return o.lock_s;
+  return std::nullopt;
+}
+
+void SimAnomalyScorer::writeFrameCsv(std::ostream& out) const {
+  out << "t_s,confirmed,estimate_x,estimate_y,weight_share,window_pixels,mask_pixels,mask_on_truth,nearest_"
+         "object,nearest_error_px,"
+         "person_pixels,person_x,person_y,person_error_px\n";
+  for (const FrameRow& r : rows_)
+    out << r.t_s << ',' << (r.confirmed ? 1 : 0) << ',' << r.estimate_x << ',' << r.estimate_y << ','
+        << r.weight_share << ',' << r.window_pixels << ',' << r.mask_pixels << ',' << r.mask_on_truth << ','
+        << (r.nearest_object >= 0 ? objects_[static_cast<std::size_t>(r.nearest_object)].kind
+                                  : std::string("-"))
+        << ',' << r.nearest_error_px << ',' << r.person_pixels << ',' << r.person_x << ',' << r.person_y
+        << ',' << r.person_error_px << '\n';
+}
+
 nlohmann::json SimAnomalyScorer::anomalyJson(std::string_view method) const {
   nlohmann::json events = nlohmann::json::array();
   for (const Object& o : objects_)
@@ -183,7 +260,11 @@ nlohmann::json SimAnomalyScorer::anomalyJson(std::string_view method) const {
 }
 
 nlohmann::json SimAnomalyScorer::trackingJson() const {
-  return {{"mean_error_px", optionalJson(meanTrackingErrorPx())},
+  // mean_error_px is the figure (the walking person's centroid);
+  // mean_error_all_objects_px the nearest blob of any object, as before.
+  return {{"mean_error_px", optionalJson(meanPersonErrorPx())},
+          {"frames_on_person", person_error_n_},
+          {"mean_error_all_objects_px", optionalJson(meanTrackingErrorPx())},
           {"frames_confirmed_on_truth", track_error_n_},
           {"frames_confirmed_without_truth", confirmed_without_truth_}};
 }

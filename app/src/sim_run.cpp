@@ -598,7 +598,14 @@ Expected<SimSummary> runSimulation(const SimOptions& opt) {
     summary.false_alarms = scorer.falseAlarms();
     summary.suitcase_alarms = scorer.alarmsFor("suitcase");
     summary.person_alarms = scorer.alarmsFor("person");
-    summary.tracking_error_px = scorer.meanTrackingErrorPx();
+    summary.tracking_error_px = scorer.meanPersonErrorPx();
+    summary.tracking_error_all_px = scorer.meanTrackingErrorPx();
+    summary.person_lock_s = scorer.lockSeconds("person");
+    summary.suitcase_lock_s = scorer.lockSeconds("suitcase");
+    if (opt.write_files) {
+      std::ofstream tracking_csv(opt.out_dir / "tracking.csv");
+      scorer.writeFrameCsv(tracking_csv);
+    }
   }
 
   if (opt.write_files) {

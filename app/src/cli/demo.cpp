@@ -50,7 +50,7 @@ int runDemo(const DemoOptions& opt) {
   std::cout << "  anomaly detection (" << a["method"].get<std::string>() << ") and tracking: " << r->alarms
             << " alarm(s): " << r->suitcase_alarms << " on the suitcase, " << r->person_alarms
             << " on the person, " << r->false_alarms << " false";
-  if (r->tracking_error_px) std::cout << "; mean tracking error " << *r->tracking_error_px << " px";
+  if (r->tracking_error_px) std::cout << "; mean tracking error (person) " << *r->tracking_error_px << " px";
   std::cout << "\n  alarm events and snapshots: "
             << (std::filesystem::path(opt.out_dir) / "events/events.jsonl").string() << ", alarm_NNNN.png\n";
   std::cout << "  ran " << r->realtime_factor << "x faster than real time\n"

@@ -122,7 +122,14 @@ int runSim(const SimCliOptions& cli) {
     if (opt.suitcase) std::cout << ", " << result->suitcase_alarms << " on the suitcase";
     if (opt.person) std::cout << ", " << result->person_alarms << " on the person";
     std::cout << ", " << result->false_alarms << " false";
-    if (result->tracking_error_px) std::cout << "; tracking error " << *result->tracking_error_px << " px";
+    if (result->tracking_error_px)
+      std::cout << "; tracking error (person) " << *result->tracking_error_px << " px";
+    if (result->tracking_error_all_px)
+      std::cout << ", (nearest object) " << *result->tracking_error_all_px << " px";
+    if (result->person_lock_s)
+      std::cout << "; person locked " << *result->person_lock_s << " s after visible";
+    if (result->suitcase_lock_s)
+      std::cout << "; suitcase locked " << *result->suitcase_lock_s << " s after visible";
     std::cout << "\n";
   }
   for (const auto& e : result->events) std::cout << "  " << e << "\n";

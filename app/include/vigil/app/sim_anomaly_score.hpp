@@ -5,6 +5,7 @@
 // person) — the `anomaly` and `tracking` blocks of metrics.json
 // (docs/datasets.md "Simulated run").
 #include <optional>
+#include <ostream>
 #include <string>
 #include <vector>
 
@@ -55,7 +56,31 @@ class SimAnomalyScorer {
   // For tests: alarms per object kind, and those attributed to none.
   int alarmsFor(std::string_view kind) const;
   int falseAlarms() const { return false_alarms_; }
+  // The tracking figure: the confirmed estimate against the centroid
+  // of the walking person's truth pixels, over the frames whose nearest truth
+  // blob is the person's (null without a person or such a frame).
+  std::optional<double> meanPersonErrorPx() const;
+  // The earlier figure: against the nearest truth blob of any object (the
+  // suitcase too), over every confirmed frame with truth.
   std::optional<double> meanTrackingErrorPx() const;
+  std::optional<double> lockSeconds(std::string_view kind) const;
+
+  // One row per scored frame (tracking.csv of `vigil sim`): for looking at
+  // where the estimate was against the truth.
+  struct FrameRow {
+    double t_s = 0.0;
+    bool confirmed = false;
+    float estimate_x = 0.0f, estimate_y = 0.0f, weight_share = 0.0f;
+    int window_pixels = 0;
+    int mask_pixels = 0, mask_on_truth = 0;  // the whole mask; its pixels on objects (true positives)
+    int nearest_object = -1;                 // index into the objects, -1: none
+    double nearest_error_px = -1.0;
+    int person_pixels = 0;  // truth pixels attributed to the person
+    double person_x = -1.0, person_y = -1.0;
+    double person_error_px = -1.0;  // -1 where not counted
+  };
+  const std::vector<FrameRow>& frameRows() const { return rows_; }
+  void writeFrameCsv(std::ostream& out) const;
 
  private:
   struct Object {
@@ -79,9 +104,13 @@ class SimAnomalyScorer {
   int false_alarm_frames_ = 0;  // ... that got mask pixels
   double track_error_sum_ = 0.0;
   int track_error_n_ = 0;
+  double person_error_sum_ = 0.0;
+  int person_error_n_ = 0;
   int confirmed_without_truth_ = 0;
   int false_alarms_ = 0;
   cv::Mat anomalous_, labels_, stats_, centroids_;
+  std::vector<int> blob_object_;  // per truth blob this frame: object index, -1 none
+  std::vector<FrameRow> rows_;
 };
 
 }  // namespace vigil::app

@@ -80,12 +80,17 @@ struct SimSummary {
   double realtime_factor = 0.0;     // simulated time / wall time
   std::vector<std::string> events;  // mission transitions, as log lines
   // The anomaly task (when enabled): alarms raised, those attributed to no
-  // scenario object, per object, and the mean tracking error.
+  // scenario object, per object, the mean tracking error against the walking
+  // person's centroid (the figure) and against the nearest truth blob
+  // of any object (the suitcase too), and the lock times from first sight.
   int alarms = 0;
   int false_alarms = 0;
   int suitcase_alarms = 0;
   int person_alarms = 0;
   std::optional<double> tracking_error_px;
+  std::optional<double> tracking_error_all_px;
+  std::optional<double> person_lock_s;
+  std::optional<double> suitcase_lock_s;
 };
 
 // Errors: bad world file (names file, line, key), unwritable output folder.
