@@ -74,10 +74,16 @@ void expectAlarmsOnlyOnObjects(const SimSummary& s, const std::filesystem::path&
   // The walker is one object however often the filter loses and re-finds it.
   EXPECT_EQ(s.person_alarms, 1);
   EXPECT_EQ(s.false_alarms, 0);
+  // The figures: the estimate against the walking person's centroid
+  // and the lock within 1 s of the person entering view (met in the office
+  // and the corridor; not in the lab, whose far walker the detector misses
+  // for ~2 s; docs/anomaly.md "Tracking the walker").
   ASSERT_TRUE(s.tracking_error_px.has_value());
-  // A guard, not the 10 px (not met: 11.1 px in the office, 15.6 px
-  // in the corridor, where the walker is near and larger than the window).
-  EXPECT_LE(*s.tracking_error_px, 20.0);
+  ASSERT_TRUE(s.tracking_error_all_px.has_value());
+  ASSERT_TRUE(s.person_lock_s.has_value());
+  EXPECT_LE(*s.person_lock_s, 1.0);
+  // A guard for the nearest-object figure (the suitcase too), as before.
+  EXPECT_LE(*s.tracking_error_all_px, 20.0);
   std::ifstream events(out / "events" / "events.jsonl");
   int lines = 0;
   for (std::string line; std::getline(events, line);) {
@@ -101,6 +107,8 @@ TEST_F(SimAnomaly, OfficeAlarmsOnlyOnTheScenarioObjects) {
   opt.out_dir = vigil::test::scratchDir("sim_anomaly_office");
   const SimSummary s = run(opt, "office");
   expectAlarmsOnlyOnObjects(s, opt.out_dir);
+  // Measured 6.4 px: the walker stays small (< 2000 px) in the office.
+  EXPECT_LE(*s.tracking_error_px, 10.0);
 }
 
 TEST_F(SimAnomaly, CorridorAlarmsOnlyOnTheScenarioObjects) {
@@ -110,6 +118,9 @@ TEST_F(SimAnomaly, CorridorAlarmsOnlyOnTheScenarioObjects) {
   const SimSummary s = run(opt, "corridor");
   expectAlarmsOnlyOnObjects(s, opt.out_dir);
   EXPECT_EQ(s.suitcase_alarms, 1);
+  // Not the 10 px: measured 12.5 px, the walker passes close and
+  // fills several 25 x 25 windows (docs/anomaly.md "Tracking the walker").
+  EXPECT_LE(*s.tracking_error_px, 15.0);
 }
 
 void expectNoAlarms(const char* name, std::uint64_t seed) {
