@@ -164,13 +164,12 @@ Expected<AnomalyTaskParams> parseAnomalyConfig(std::string_view toml_text, std::
   Reader rd(source_name);
   AnomalyTaskParams p;
   rd.checkKeys(root, "",
-               {"method", "max_disparity", "panorama_width", "panorama_height", "seam_pad_columns", "diff",
-                "sparse", "dense", "robust", "tracker", "gate", "alarm"});
+               {"method", "max_disparity", "panorama_width", "panorama_height", "diff", "sparse", "dense",
+                "robust", "tracker", "gate", "alarm"});
   if (root.contains("method")) p.method = rd.string(root, "", "method");
   p.detector.max_disparity_px = rd.integer(root, "", "max_disparity", 0, 0);
   p.panorama_width = rd.integer(root, "", "panorama_width", 8, p.panorama_width);
   p.panorama_height = rd.integer(root, "", "panorama_height", 1, p.panorama_height);
-  p.seam_pad_columns = rd.integer(root, "", "seam_pad_columns", 0, p.seam_pad_columns);
   if (const auto* t = rd.table(root, "", "diff", false)) readDiff(rd, *t, p.detector.diff);
   if (const auto* t = rd.table(root, "", "sparse", false)) readSparse(rd, *t, p.detector.sparse);
   if (const auto* t = rd.table(root, "", "dense", false)) readDense(rd, *t, p.detector.dense);

@@ -1,11 +1,8 @@
 #include "vigil/app/firmware.hpp"
 
-#include <algorithm>
 #include <cmath>
-#include <cstdint>
 #include <cstdio>
 #include <cstdlib>
-#include <cstring>
 #include <string>
 #include <utility>
 
@@ -13,7 +10,6 @@
 
 #include "vigil/app/alarm_snapshot.hpp"
 #include "vigil/app/image_io.hpp"
-#include "vigil/dsp/dp_stereo.hpp"
 
 namespace vigil::app {
 
@@ -102,20 +98,6 @@ Firmware::Firmware(const FirmwareParams& params, const FirmwareDevices& devices,
     const cv::Size size(anomaly_spec_.width, anomaly_spec_.height);
     anomaly_input_.raw.create(params_.camera.image_height, params_.camera.image_width, CV_8UC3);
     tracker_.emplace(size, params_.anomaly.tracker);
-    const bool dp_method = params_.anomaly.method == "dense" || params_.anomaly.method == "robust";
-    seam_pad_ = dp_method ? std::clamp(params_.anomaly.seam_pad_columns, 0, size.width) : 0;
-    if (seam_pad_ > 0) {  // allocated here, so that no frame does
-      const cv::Size padded(size.width + 2 * seam_pad_, size.height);
-      detect_live_.create(padded, CV_8UC3);
-      detect_ref_.create(padded, CV_8UC3);
-      detect_ref_other_.create(padded, CV_8UC3);
-      detect_mask_.create(padded, CV_8UC1);
-      anomaly_mask_.create(size, CV_8UC1);
-      // The disparity bound stays the one of the unpadded width (the DP
-      // methods take width / 22.5 when none is configured).
-      if (params_.anomaly.detector.max_disparity_px <= 0)
-        detector_->setMaxDisparity(dsp::defaultAnomalyDisparity(size.width));
-    }
     alarm_logic_.emplace(params_.anomaly.alarm, anomaly_spec_, detector_->name());
     for (AlarmSlot& slot : alarm_slots_) {
       slot.live.create(size, CV_8UC3);
@@ -621,26 +603,6 @@ Expected<void> Firmware::loadRoute() {
 // ---------------------------------------------------------------------------
 // anomaly
 
-namespace {
-
-// dst: src with `pad` columns of the far side wrapped on at either end
-// (azimuth is circular). dst is allocated only when its size differs.
-void wrapColumns(const cv::Mat& src, int pad, cv::Mat& dst) {
-  dst.create(src.rows, src.cols + 2 * pad, src.type());
-  const std::size_t px = src.elemSize();
-  const auto w = static_cast<std::size_t>(src.cols);
-  const auto p = static_cast<std::size_t>(pad);
-  for (int y = 0; y < src.rows; ++y) {
-    const auto* s = src.ptr<std::uint8_t>(y);
-    auto* d = dst.ptr<std::uint8_t>(y);
-    std::memcpy(d, s + (w - p) * px, p * px);
-    std::memcpy(d + p * px, s, w * px);
-    std::memcpy(d + (p + w) * px, s, p * px);
-  }
-}
-
-}  // namespace
-
 void Firmware::startPass() {
   low_confidence_since_ns_.store(-1, std::memory_order_relaxed);
   localised_.store(true, std::memory_order_relaxed);
@@ -712,18 +674,6 @@ void Firmware::anomaly(std::int64_t now_ns) {
         colour_refs_[static_cast<std::size_t>(other)],
         dsp::liveShiftColumns(nav.theta_delta_rad + heading_here - route_->referenceHeading(other), w),
         anomaly_ref_other_);
-  }
-  if (seam_pad_ > 0) {
-    wrapColumns(anomaly_live_, seam_pad_, detect_live_);
-    wrapColumns(anomaly_ref_, seam_pad_, detect_ref_);
-    if (!other_is_matched_) {
-      wrapColumns(anomaly_ref_other_, seam_pad_, detect_ref_other_);
-      detector_->detectBracketed(detect_live_, detect_ref_, detect_ref_other_, detect_mask_);
-    } else {
-      detector_->detect(detect_live_, detect_ref_, detect_mask_);
-    }
-    detect_mask_(cv::Rect(seam_pad_, 0, w, anomaly_spec_.height)).copyTo(anomaly_mask_);
-  } else if (!other_is_matched_) {
     detector_->detectBracketed(anomaly_live_, anomaly_ref_, anomaly_ref_other_, anomaly_mask_);
   } else {
     detector_->detect(anomaly_live_, anomaly_ref_, anomaly_mask_);

@@ -26,7 +26,6 @@ TEST(AnomalyConfig, ShippedFileEqualsTheBuiltInDefaults) {
   EXPECT_EQ(r->method, d.method);
   EXPECT_EQ(r->panorama_width, d.panorama_width);
   EXPECT_EQ(r->panorama_height, d.panorama_height);
-  EXPECT_EQ(r->seam_pad_columns, d.seam_pad_columns);
   EXPECT_EQ(r->detector.max_disparity_px, d.detector.max_disparity_px);
   EXPECT_EQ(r->detector.diff.threshold, d.detector.diff.threshold);
   const auto &s = r->detector.sparse, &ds = d.detector.sparse;

@@ -87,15 +87,6 @@ struct AnomalyTaskParams {
   dsp::ParticleTrackerParams tracker;
   dsp::TrackGateParams gate;
   AlarmParams alarm;
-  // The DP methods (dense, robust) match each row within the image only: a
-  // pixel within the disparity range of the seam at azimuth 0 (straight
-  // ahead, where the robot drives towards what it should see) has no partner
-  // across it. They get the panoramas with this many columns of the other
-  // side wrapped on at either end, and the mask is cropped back; 0: the
-  // panorama as it is. 40 = the disparity bound 32 + the 5x5 / 9x9 windows.
-  // (Rolling the seam behind the robot instead moved the losses there: the
-  // corridor's walker is followed past the robot; docs/anomaly.md.)
-  int seam_pad_columns = 40;
 };
 
 struct FirmwareParams {
@@ -338,9 +329,6 @@ class Firmware {
   AnomalyInput anomaly_input_;
   AnomalyStatus anomaly_status_{};
   cv::Mat anomaly_live_, anomaly_ref_, anomaly_ref_other_, anomaly_mask_;
-  // The detector's input and output with the seam wrapped (seam_pad_columns).
-  cv::Mat detect_live_, detect_ref_, detect_ref_other_, detect_mask_;
-  int seam_pad_ = 0;  // seam_pad_columns for this method, 0: none
   std::array<AlarmSlot, kAlarmSlots> alarm_slots_{};
   std::atomic<std::size_t> alarm_filled_{0};  // a running count: anomaly fills, io writes
   std::atomic<std::size_t> alarm_written_{0};
