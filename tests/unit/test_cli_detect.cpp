@@ -2,6 +2,7 @@
 // method, identical images give an empty mask, bad input exits 2.
 #include <gtest/gtest.h>
 
+#include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <string>
@@ -93,6 +94,28 @@ TEST_F(CliDetect, Ref2SuppressesWhatTheOtherReferenceAlsoShows) {
   cv::imwrite((dir_ / "small.png").string(), cv::Mat(16, 16, CV_8UC3, cv::Scalar::all(0)));
   expectBadInput(runVigil(base + " --ref2 '" + (dir_ / "small.png").string() + "'", dir_), "--ref2");
   expectBadInput(runVigil(base + " --ref2 '" + (dir_ / "none.png").string() + "'", dir_), "--ref2");
+}
+
+// A stereo pair is not a panorama: with --no-wrap, robust on the real
+// Middlebury parallax (left as the reference, right as live) flags at most
+// 1 % as many pixels as are non-occluded, as the issue asks of the method
+// (test_anomaly_robust measures the same in the library).
+TEST_F(CliDetect, NoWrapOnAStereoPairFlagsAtMostOnePercentOfTheParallax) {
+  VIGIL_REQUIRE_SHARED_DATA(data, "middlebury-v2");
+  for (const char* scene : {"tsukuba", "venus"}) {
+    const fs::path d = data / scene;
+    const std::string out = (dir_ / (std::string(scene) + ".png")).string();
+    const auto r = runVigil("detect --ref '" + (d / "imL.png").string() + "' --live '" +
+                                (d / "imR.png").string() + "' --method robust --no-wrap --out '" + out + "'",
+                            dir_);
+    ASSERT_EQ(r.rc, 0) << r.err;
+    const cv::Mat mask = cv::imread(out, cv::IMREAD_UNCHANGED);
+    const cv::Mat nonocc = cv::imread((d / "nonocc.png").string(), cv::IMREAD_GRAYSCALE);
+    ASSERT_FALSE(mask.empty() || nonocc.empty());
+    const double flagged = 100.0 * cv::countNonZero(mask) / cv::countNonZero(nonocc == 255);
+    std::printf("vigil detect --method robust --no-wrap, %s: %.2f %% flagged\n", scene, flagged);
+    EXPECT_LE(flagged, 1.0) << scene;
+  }
 }
 
 TEST_F(CliDetect, BadInputExitsTwoWithOneLine) {

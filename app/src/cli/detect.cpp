@@ -1,13 +1,15 @@
 // vigil detect: anomaly detection on one (reference, live) pair (paper §4).
 //
 //   vigil detect --ref R --live L --method diff|sparse|dense|robust [--ref2 R2]
-//                [--max-disparity D] --out MASK.png [--overlay OUT.png]
+//                [--max-disparity D] [--no-wrap] --out MASK.png [--overlay OUT.png]
 //
 // MASK: 0 / 255, the live image's size. D bounds the horizontal
 // correspondence search of the methods that have one (default: the
 // method's own, from its parameters). R2: the other reference that brackets
 // the robot's position, aligned as R; methods that use it (robust) flag only
-// what differs from both.
+// what differs from both. --no-wrap: the images are not 360-degree
+// panoramas (an ordinary stereo pair): robust matches no pixel across the
+// left and right borders.
 #include <iostream>
 #include <memory>
 #include <string>
@@ -38,6 +40,7 @@ struct DetectOptions {
   int max_disparity = 0;
   CLI::Option* max_disparity_opt = nullptr;
   std::string config_path;
+  bool no_wrap = false;
 };
 
 int runDetect(const DetectOptions& opt) {
@@ -52,6 +55,7 @@ int runDetect(const DetectOptions& opt) {
       return badInput(kName, "--max-disparity must be in 1..128, got " + std::to_string(opt.max_disparity));
     params.max_disparity_px = opt.max_disparity;
   }
+  if (opt.no_wrap) params.robust.azimuth_wrap = false;
   auto detector = dsp::makeAnomalyDetector(opt.method, params);
   if (!detector) return badInput(kName, detector.error().message);
   auto pair = readImagePair(opt.ref_path, opt.live_path, cv::IMREAD_COLOR);
@@ -99,6 +103,8 @@ Command addDetectCommand(CLI::App& app) {
   sub->add_option("--ref2", opt->ref2_path, "The other bracketing reference, same size (robust uses it)");
   opt->max_disparity_opt = sub->add_option("--max-disparity", opt->max_disparity,
                                            "Horizontal search bound, pixels (default: the method's)");
+  sub->add_flag("--no-wrap", opt->no_wrap,
+                "The images are not 360-degree panoramas: no matching across their left and right borders");
   sub->add_option("--config", opt->config_path, "Anomaly detection file (thresholds; default: built in)");
   sub->add_option("--out", opt->out_path, "Mask PNG (0 / 255)")->required();
   sub->add_option("--overlay", opt->overlay_path, "Picture: live with the mask tinted, reference below");
