@@ -607,6 +607,10 @@ void RobustStereoDetector::prepare(const cv::Mat& live, const cv::Mat& reference
   CV_Assert(live.type() == CV_8UC3 || live.type() == CV_8UC1);
   CV_Assert(live.cols >= params_.normalise.window && live.rows >= 1);
   ensureSymmetricRange(stereo_, active_max_disparity_, params_.stereo, params_.max_disparity, live.cols);
+  // The seam's columns, as wide as the DP's range unless configured.
+  wrap_ = params_.azimuth_wrap
+              ? std::min(live.cols, params_.wrap_columns > 0 ? params_.wrap_columns : active_max_disparity_)
+              : 0;
   if (!normaliser_ || normaliser_->width() != live.cols || normaliser_->height() != live.rows) {
     normaliser_.emplace(live.cols, live.rows, params_.normalise);  // parameters checked by create()
     blob_stack_.reserve(live.total());
@@ -926,34 +930,15 @@ void RobustStereoDetector::clean(const cv::Mat& combined, cv::Mat& mask) {
   for (int i = 0; i < w * h; ++i) m[i] = m[i] == 2 ? 255 : 0;
 }
 
-void RobustStereoDetector::chooseWrap(int width) {
-  wrap_ = 0;
-  if (!params_.azimuth_wrap) return;
-  const int d = params_.max_disparity > 0 ? params_.max_disparity : defaultAnomalyDisparity(width);
-  wrap_ = std::min(width, params_.wrap_columns > 0 ? params_.wrap_columns : d);
-}
-
 void RobustStereoDetector::detect(const cv::Mat& live, const cv::Mat& reference, cv::Mat& mask) {
-  chooseWrap(live.cols);
-  detectImages(live, reference, mask);
-}
-
-void RobustStereoDetector::detectBracketed(const cv::Mat& live, const cv::Mat& reference,
-                                           const cv::Mat& other_reference, cv::Mat& mask) {
-  CV_Assert(other_reference.type() == reference.type() && other_reference.size() == reference.size());
-  chooseWrap(live.cols);
-  detectBracketedImages(live, reference, other_reference, mask);
-}
-
-void RobustStereoDetector::detectImages(const cv::Mat& live, const cv::Mat& reference, cv::Mat& mask) {
   prepare(live, reference);
   changeAgainst(live, reference, change_);
   if (colourSeeds()) colour_score_.copyTo(combined_colour_);
   clean(score_, mask);
 }
 
-void RobustStereoDetector::detectBracketedImages(const cv::Mat& live, const cv::Mat& reference,
-                                                 const cv::Mat& other_reference, cv::Mat& mask) {
+void RobustStereoDetector::detectBracketed(const cv::Mat& live, const cv::Mat& reference,
+                                           const cv::Mat& other_reference, cv::Mat& mask) {
   CV_Assert(other_reference.type() == reference.type() && other_reference.size() == reference.size());
   prepare(live, reference);
   reuse_gain_ = false;

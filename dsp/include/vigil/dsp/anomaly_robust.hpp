@@ -269,12 +269,6 @@ class RobustStereoDetector final : public AnomalyDetector {
   std::vector<std::int32_t> blob_pixels_;
 
   RobustStereoDetector(const RobustAnomalyParams& params, DpStereo stereo);
-  // detect() and detectBracketed() on images as they are (extended or not).
-  void detectImages(const cv::Mat& live, const cv::Mat& reference, cv::Mat& mask);
-  void detectBracketedImages(const cv::Mat& live, const cv::Mat& reference, const cv::Mat& other_reference,
-                             cv::Mat& mask);
-  // Sets wrap_ for this width (0 = no wrap).
-  void chooseWrap(int width);
   void prepare(const cv::Mat& live, const cv::Mat& reference);
   void normalise(const cv::Mat& image, cv::Mat& planes, cv::Mat& grey, cv::Mat& z, cv::Mat& z8,
                  cv::Mat& contrast);
