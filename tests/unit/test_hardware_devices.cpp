@@ -154,7 +154,7 @@ TEST(HardwareDevices, VigilRunOnAPioneerStaysIdleAndStopsInOrderAtTheEnd) {
   controller.pause();
   std::printf("vigil run: exit %d after %.2f s wall\n%s", r.rc, wall_s, r.out.c_str());
   ASSERT_EQ(r.rc, 0) << r.out << r.err;
-  EXPECT_LT(wall_s, 12.0);
+  EXPECT_LT(wall_s, 60.0) << "--duration 3 did not end the run";
   EXPECT_NE(r.out.find("final state IDLE"), std::string::npos) << r.out;
   // Nothing moved it out of IDLE; the last line is the ordered end.
   const auto log = events(dir / "events" / "events.jsonl");

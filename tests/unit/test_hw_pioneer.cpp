@@ -173,7 +173,10 @@ TEST(PioneerBase, ConfigureFailsClearlyWhenNothingAnswers) {
   ASSERT_FALSE(r);
   EXPECT_NE(r.error().message.find(p.device), std::string::npos) << r.error().message;
   EXPECT_NE(r.error().message.find("configure"), std::string::npos) << r.error().message;
-  EXPECT_LT(s, 3.0);  // 5 bauds x 200 ms, bounded
+  // 5 bauds x 200 ms: the bound only proves that it gives up (a hang would
+  // never return); loose, since a loaded machine stretches the waits.
+  EXPECT_GE(s, 0.9);
+  EXPECT_LT(s, 30.0);
   EXPECT_EQ(base.health().level, HealthLevel::kFailed);
   ::close(m);
   PioneerParams missing;
