@@ -16,7 +16,9 @@ target_compile_definitions(vigil_test_support INTERFACE
 # One executable per area: tests/unit/test_<area>.cpp; one ctest test per
 # GoogleTest case, or per executable with VIGIL_TEST_PER_BINARY (the default
 # in a cross build: under qemu-user the dsp and rtos cases took 822 s of
-# test time as 331 processes, 369 s as 19; docs/cross-build.md).
+# test time as 331 processes, 369 s as 19; docs/cross-build.md; and in the
+# dev preset: an AddressSanitizer executable linked with the app takes 0.4 s
+# to start and end here and took 12 s on a loaded CI machine, 651 times).
 option(VIGIL_TEST_PER_BINARY "One ctest test per test executable instead of per GoogleTest case"
        ${CMAKE_CROSSCOMPILING})
 file(GLOB VIGIL_UNIT_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/unit/test_*.cpp)
@@ -83,7 +85,9 @@ foreach(test_source IN LISTS VIGIL_UNIT_TESTS)
   vigil_target_warnings(${test_name})
   if(VIGIL_TEST_PER_BINARY)
     add_test(NAME ${test_name} COMMAND ${test_name})
-    set_tests_properties(${test_name} PROPERTIES LABELS ${test_label}
+    # Every case of the executable in one test: ctest's default 1500 s is
+    # one case's share, not an area's under a sanitizer on a slow machine.
+    set_tests_properties(${test_name} PROPERTIES LABELS ${test_label} TIMEOUT 3600
                          ENVIRONMENT "VIGIL_TEST_TMP=${CMAKE_CURRENT_BINARY_DIR}/tmp")
   else()
     gtest_discover_tests(${test_name} DISCOVERY_MODE PRE_TEST
