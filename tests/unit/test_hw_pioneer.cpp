@@ -68,6 +68,8 @@ class PioneerRig {
     auto r = base->configure();
     done.store(true);
     t.join();
+    host_bytes_ = base->linkInfo().bytes_written;  // all read by the thread's steps
+    sim_bytes_ = sim.counts().bytes_written;
     return r;
   }
   void up() {
@@ -83,9 +85,18 @@ class PioneerRig {
     while (clock.now() < end) {
       clock.advance(10 * kNsPerMs);
       const std::int64_t now = clock.now();
+      // Simulated time does not wait for the kernel: what one end wrote is
+      // readable at the other before the next reads (a pty moves bytes in a
+      // work item; a fixed 200 us nap lost a SIP now and then under load,
+      // and with it the link). Bounded: a stalled end only slows the test.
+      if (base) {
+        const std::uint64_t written = base->linkInfo().bytes_written;
+        if (written != host_bytes_) sim.waitReceivable(static_cast<std::size_t>(written - host_bytes_), 20);
+        host_bytes_ = written;
+      }
       sim.step(now);
-      // Let the pty move the bytes (a kernel work item, microseconds).
-      std::this_thread::sleep_for(std::chrono::microseconds(200));
+      if (sim.counts().bytes_written != sim_bytes_) sim.waitDelivered(20);
+      sim_bytes_ = sim.counts().bytes_written;
       if (base && command != nullptr && now % (66 * kNsPerMs) < 10 * kNsPerMs) {
         BaseCommand c = *command;
         c.stamp_ns = now;
@@ -104,6 +115,8 @@ class PioneerRig {
   ArcosSimulatorParams sim_params_;
   ArcosSimulator sim;
   std::unique_ptr<PioneerBase> base;
+  std::uint64_t host_bytes_ = 0;  // base's bytes_written at the last step
+  std::uint64_t sim_bytes_ = 0;   // the simulator's at the last step
 
  private:
   static ArcosSimulatorParams withLink(ArcosSimulatorParams p, const char* name) {
