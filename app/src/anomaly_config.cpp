@@ -106,7 +106,7 @@ void readRobust(Reader& rd, const toml::table& t, dsp::RobustAnomalyParams& p) {
 
 void readTracker(Reader& rd, const toml::table& t, dsp::ParticleTrackerParams& p) {
   rd.checkKeys(t, "tracker",
-               {"particles", "window", "roulette_fraction", "sigma_x_px", "sigma_y_px", "seed"});
+               {"particles", "window", "roulette_fraction", "sigma_x_px", "sigma_y_px", "tie_share", "seed"});
   p.particles = rd.integer(t, "tracker", "particles", 1, p.particles);
   p.window = rd.integer(t, "tracker", "window", 1, p.window);
   if (p.window % 2 == 0) rd.fail(rd.regionOf(t, "window"), "'tracker.window' must be odd");
@@ -115,6 +115,9 @@ void readTracker(Reader& rd, const toml::table& t, dsp::ParticleTrackerParams& p
     rd.fail(rd.regionOf(t, "roulette_fraction"), "'tracker.roulette_fraction' must be in [0, 1]");
   p.sigma_x_px = toFloat(rd.number(t, "tracker", "sigma_x_px", p.sigma_x_px));
   p.sigma_y_px = toFloat(rd.number(t, "tracker", "sigma_y_px", p.sigma_y_px));
+  p.tie_share = toFloat(rd.number(t, "tracker", "tie_share", p.tie_share));
+  if (!(p.tie_share > 0.0f && p.tie_share <= 1.0f))
+    rd.fail(rd.regionOf(t, "tie_share"), "'tracker.tie_share' must be in (0, 1]");
   p.seed = static_cast<std::uint64_t>(rd.integer(t, "tracker", "seed", 0, static_cast<int>(p.seed)));
 }
 

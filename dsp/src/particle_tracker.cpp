@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <numbers>
 
 #include <opencv2/imgproc.hpp>
@@ -63,6 +64,7 @@ ParticleTracker::ParticleTracker(cv::Size size, ParticleTrackerParams params)
   // One wrap correction per diffusion step is enough while 3.5 sigma < W.
   CV_Assert(params_.sigma_x_px >= 0.0f && 3.5f * params_.sigma_x_px < static_cast<float>(size.width));
   CV_Assert(params_.sigma_y_px >= 0.0f);
+  CV_Assert(params_.tie_share > 0.0f && params_.tie_share <= 1.0f);
   roulette_count_ = static_cast<int>(std::lround(params_.roulette_fraction * params_.particles));
   const auto n = static_cast<std::size_t>(params_.particles);
   x_.resize(n);
@@ -128,6 +130,60 @@ void ParticleTracker::reset(std::uint64_t seed) {
   estimate_ = {};
 }
 
+// Of the particles weighing at least tie_share of the best weight within two
+// windows of `first`, the one nearest their mean (offsets across the azimuth
+// seam); again from that one until it stays (a mean-shift with a flat kernel:
+// it walks to the middle of the tied region, a near walker is up to 128 rows
+// tall and 100 columns wide at 720 x 128). Two windows: a blob beside it is
+// not pulled in unless it touches.
+constexpr int kMaxTieRounds = 8;
+
+std::size_t ParticleTracker::centreAmongTied(std::size_t first, std::uint32_t best_weight) const {
+  const auto threshold = static_cast<std::uint32_t>(
+      std::ceil(static_cast<double>(best_weight) * static_cast<double>(params_.tie_share)));
+  const auto fw = static_cast<float>(size_.width);
+  const auto reach = static_cast<float>(2 * params_.window);
+  const auto offsetX = [fw](float dx) {
+    if (dx > 0.5f * fw) return dx - fw;
+    if (dx < -0.5f * fw) return dx + fw;
+    return dx;
+  };
+  std::size_t centre = first;
+  for (int round = 0; round < kMaxTieRounds; ++round) {
+    const std::size_t from = centre;
+    const float cx = x_[centre];
+    const float cy = y_[centre];
+    double sx = 0.0;
+    double sy = 0.0;
+    int count = 0;
+    for (std::size_t i = 0; i < x_.size(); ++i) {
+      if (weight_[i] < threshold) continue;
+      const float dx = offsetX(x_[i] - cx);
+      const float dy = y_[i] - cy;
+      if (std::abs(dx) > reach || std::abs(dy) > reach) continue;
+      sx += dx;
+      sy += dy;
+      ++count;
+    }
+    if (count <= 1) return centre;
+    const auto mx = static_cast<float>(sx / count);
+    const auto my = static_cast<float>(sy / count);
+    float nearest = std::numeric_limits<float>::max();
+    for (std::size_t i = 0; i < x_.size(); ++i) {
+      if (weight_[i] < threshold) continue;
+      const float dx = offsetX(x_[i] - cx) - mx;
+      const float dy = y_[i] - cy - my;
+      const float d2 = dx * dx + dy * dy;
+      if (d2 < nearest) {
+        nearest = d2;
+        centre = i;
+      }
+    }
+    if (centre == from) break;  // converged: the mean's nearest particle stays
+  }
+  return centre;
+}
+
 // Sum of mask values in the window centred on pixel (cx, cy); the window is
 // circular in x (azimuth) and cut at the first and last row.
 std::uint32_t ParticleTracker::windowSum(int cx, int cy) const {
@@ -159,7 +215,7 @@ const TrackEstimate& ParticleTracker::step(const cv::Mat& mask) {
   cv::integral(mask, integral_, CV_32S);
 
   // Weights (§5: "on" pixels in the window), their prefix sums and the
-  // heaviest particle (the first one on ties).
+  // heaviest particle (on ties the central one: centreAmongTied).
   std::uint64_t total = 0;
   std::size_t best = 0;
   std::uint32_t best_weight = 0;
@@ -175,6 +231,8 @@ const TrackEstimate& ParticleTracker::step(const cv::Mat& mask) {
       best = i;
     }
   }
+
+  if (best_weight > 0) best = centreAmongTied(best, best_weight);
 
   // Roulette wheel (§5), one spin with roulette_count_ evenly spaced
   // pointers. With no weight at all every particle weighs the same.

@@ -148,6 +148,17 @@ void BM_ParticleStep(benchmark::State& state) {
   for (auto _ : state) benchmark::DoNotOptimize(tracker.step(mask).x_px);
 }
 
+// A near walker: 80 x 100 px, every window inside it full, so the heaviest
+// particle is found among ~50 x 75 px of tied ones (ParticleTrackerParams::
+// tie_share, the mean-shift steps to their middle).
+void BM_ParticleStepLargeBlob(benchmark::State& state) {
+  cv::Mat mask = trackingMask();
+  mask(cv::Rect(300, 14, 80, 100)).setTo(255);
+  ParticleTracker tracker(cv::Size(kW, kH), {.tie_share = 0.9f});
+  for (int i = 0; i < 10; ++i) tracker.step(mask);
+  for (auto _ : state) benchmark::DoNotOptimize(tracker.step(mask).x_px);
+}
+
 // The same filter, the way it is usually written.
 class NaiveParticleFilter {
  public:
@@ -246,6 +257,7 @@ BENCHMARK(BM_SparseDetect)->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_SparseBaselineOpenCV)->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_DiffDetect)->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_ParticleStep)->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_ParticleStepLargeBlob)->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_ParticleStepNaive)->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_StageIntegral)->Unit(benchmark::kMicrosecond);
 

@@ -103,6 +103,20 @@ TEST(ParticleTracker, BlobAtTheSeamFromTheFirstFrame) {
   EXPECT_LT(run.max_error, 3.0);
 }
 
+TEST(ParticleTracker, ABlobLargerThanTheWindowIsEstimatedAtItsCentre) {
+  // 70 x 70: every window inside it is full and the weights tie over a 45 x 45
+  // region; the estimate must still sit in its middle, not wherever the first
+  // full window is (a near walker; tie_share). Still: 1.2-2.4 px measured (the
+  // first tied particle: anywhere in the region, ~15 px). Moving 2 px per
+  // frame: 7-8 px, the lag of a filter without velocity over a wide blob.
+  for (const std::uint64_t seed : {1ULL, 2ULL, 3ULL}) {
+    const TrackRun still = track(300.0f, 64.0f, 0.0f, 0.0f, 40, 70, seed);
+    EXPECT_LT(still.mean_error, 4.0) << "seed " << seed;
+    const TrackRun moving = track(300.0f, 64.0f, 2.0f, 0.0f, 40, 70, seed);
+    EXPECT_LT(moving.mean_error, 10.0) << "seed " << seed;
+  }
+}
+
 TEST(ParticleTracker, NoTrackOnEmptyMasks) {
   ParticleTracker tracker(cv::Size(kW, kH), {.seed = 11});
   TrackGate gate;

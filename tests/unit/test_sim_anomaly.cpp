@@ -107,7 +107,7 @@ TEST_F(SimAnomaly, OfficeAlarmsOnlyOnTheScenarioObjects) {
   opt.out_dir = vigil::test::scratchDir("sim_anomaly_office");
   const SimSummary s = run(opt, "office");
   expectAlarmsOnlyOnObjects(s, opt.out_dir);
-  // Measured 6.4 px: the walker stays small (< 2000 px) in the office.
+  // Measured 6.2 px: the walker stays small (< 2000 px) in the office.
   EXPECT_LE(*s.tracking_error_px, 10.0);
 }
 
@@ -118,9 +118,9 @@ TEST_F(SimAnomaly, CorridorAlarmsOnlyOnTheScenarioObjects) {
   const SimSummary s = run(opt, "corridor");
   expectAlarmsOnlyOnObjects(s, opt.out_dir);
   EXPECT_EQ(s.suitcase_alarms, 1);
-  // Not the 10 px: measured 12.5 px, the walker passes close and
-  // fills several 25 x 25 windows (docs/anomaly.md "Tracking the walker").
-  EXPECT_LE(*s.tracking_error_px, 15.0);
+  // The 10 px: measured 6.7 px with the tie-break on the near
+  // walker, 12.0 px without it (docs/anomaly.md "Ties on a large object").
+  EXPECT_LE(*s.tracking_error_px, 10.0);
 }
 
 void expectNoAlarms(const char* name, std::uint64_t seed) {

@@ -27,6 +27,19 @@ struct ParticleTrackerParams {
   // window >= 0.24 / 0.53 / 0.76 / 0.80). 6 x 3 is the compromise.
   float sigma_x_px = 6.0f;
   float sigma_y_px = 3.0f;
+  // Ties for the heaviest particle (§7 names "the highest-weight particle"):
+  // particles weighing at least this share of the best weight count as tied,
+  // and of those within two windows of the first one found the one nearest
+  // their mean is taken (mean-shift steps until it stays). An object larger than
+  // the window fills every window inside it alike; the first tied particle
+  // is anywhere on it, and the estimate with it (20-30 px from a near
+  // walker's centroid at 720 x 128). 1 = exact ties only. Person error in
+  // vigil sim, seeds 1-3, lab / corridor / office (docs/anomaly.md): 1.0
+  // 11.2 / 8.7 / 6.7 px, 0.9 10.2 / 6.6 / 6.4, 0.8 10.0 / 6.8 / 6.3,
+  // 0.7 10.1 / 7.1 / 6.4, 0.5 9.7 / 7.6 / 6.8. Lower shares take in the
+  // lagging edge of the cloud (a moving blob in test_particle_tracker: 20 px
+  // at 3 px/frame 4.5-4.7 px at 0.5), so 0.9.
+  float tie_share = 0.9f;
   std::uint64_t seed = 1;  // same seed and masks: same particles and estimates
 };
 
@@ -74,6 +87,7 @@ class ParticleTracker {
   std::uint32_t windowSum(int cx, int cy) const;
   float wrapX(float x) const;
   float reflectY(float y) const;
+  std::size_t centreAmongTied(std::size_t first, std::uint32_t best_weight) const;
 
   cv::Size size_;
   ParticleTrackerParams params_;
