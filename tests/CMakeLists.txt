@@ -14,13 +14,13 @@ target_compile_definitions(vigil_test_support INTERFACE
   VIGIL_BINARY="$<TARGET_FILE:vigil>")
 
 # One executable per area: tests/unit/test_<area>.cpp; one ctest test per
-# GoogleTest case, or per executable with VIGIL_TEST_PER_BINARY (the default
-# in a cross build: under qemu-user the dsp and rtos cases took 822 s of
-# test time as 331 processes, 369 s as 19; docs/cross-build.md; and in the
-# dev preset: an AddressSanitizer executable linked with the app takes 0.4 s
-# to start and end here and took 12 s on a loaded CI machine, 651 times).
-option(VIGIL_TEST_PER_BINARY "One ctest test per test executable instead of per GoogleTest case"
-       ${CMAKE_CROSSCOMPILING})
+# executable (VIGIL_TEST_PER_BINARY, the default), or per GoogleTest case
+# with it OFF. Processes cost: under qemu-user the cross build's dsp and
+# rtos cases took 822 s of test time as 331 processes, 369 s as 19
+# (docs/cross-build.md); a loaded CI machine (stop 13) took 2 s to start and
+# end the smallest test executable and 12-17 s for an AddressSanitizer one
+# linked with the app, against 0.00 / 0.4 s here, for each of 651 cases.
+option(VIGIL_TEST_PER_BINARY "One ctest test per test executable instead of per GoogleTest case" ON)
 file(GLOB VIGIL_UNIT_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/unit/test_*.cpp)
 # The tests the ThreadSanitizer build runs (labels rtos, rtos_timing, threads): one
 # target to build them all, `cmake --build --preset tsan --target vigil_thread_tests`.
