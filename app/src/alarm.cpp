@@ -57,11 +57,40 @@ float footRow(const cv::Mat& mask, const dsp::TrackEstimate& estimate, int windo
   return foot < 0 ? estimate.y_px : static_cast<float>(foot) + 0.5f;
 }
 
+void clearBlobColumns(cv::Mat& mask, const dsp::TrackEstimate& estimate, int window, int max_columns) {
+  CV_Assert(mask.type() == CV_8UC1 && !mask.empty() && window >= 1);
+  const int w = mask.cols;
+  const auto wrap = [w](int x) { return ((x % w) + w) % w; };
+  const auto columnHas = [&mask](int x) {
+    for (int row = 0; row < mask.rows; ++row)
+      if (mask.ptr<std::uint8_t>(row)[x] != 0) return true;
+    return false;
+  };
+  const int budget = std::min(std::max(max_columns, window), w);
+  int left = static_cast<int>(std::lround(estimate.x_px)) - window / 2;  // first column cleared
+  int right = left + window - 1;                                         // last (unwrapped)
+  bool grow_left = true;
+  bool grow_right = true;
+  while ((grow_left || grow_right) && right - left + 1 < budget) {
+    if (grow_left) {
+      grow_left = columnHas(wrap(left - 1));
+      if (grow_left) --left;
+    }
+    if (grow_right && right - left + 1 < budget) {
+      grow_right = columnHas(wrap(right + 1));
+      if (grow_right) ++right;
+    }
+  }
+  for (int x = left; x <= right; ++x) {
+    const int column = wrap(x);
+    for (int row = 0; row < mask.rows; ++row) mask.ptr<std::uint8_t>(row)[column] = 0;
+  }
+}
+
 void AlarmLogic::newPass() {
   count_ = 0;
   oldest_ = 0;
-  following_.reset();
-  candidate_.active = false;
+  followers_ = {};
   pass_start_m_.reset();
 }
 
@@ -122,7 +151,8 @@ std::optional<std::size_t> AlarmLogic::findNearByBearing(double route_m, double 
   return best;
 }
 
-std::optional<std::size_t> AlarmLogic::findNear(const Remembered& seen, Motion motion) const {
+std::optional<std::size_t> AlarmLogic::findNear(const Remembered& seen, Motion motion,
+                                                const Follower& asking) const {
   if (!seen.has_position) return findNearByBearing(seen.route_m, seen.azimuth_deg, seen.stamp_ns);
   // A walker that has just stopped is still the walker for a moment.
   constexpr double kWalkerStopsS = 2.0;
@@ -131,7 +161,24 @@ std::optional<std::size_t> AlarmLogic::findNear(const Remembered& seen, Motion m
   for (std::size_t i = 0; i < count_; ++i) {
     const Remembered& o = objects_[i];
     if (!o.has_position) continue;
+    // Followed by another filter just now: on the same blob (two filters
+    // that found it at once) the same object, elsewhere another one (each
+    // next filter's mask lacks the blobs that those before it hold).
+    if (seen.stamp_ns - o.stamp_ns <= kJustNowNs && followedByAnother(i, asking)) {
+      if (std::abs(azimuthDifferenceDeg(o.azimuth_deg, seen.azimuth_deg)) <= params_.max_step_deg) return i;
+      continue;
+    }
+    // Another filter's candidate just now nearer to it: that one is it.
+    if (nearerToAnotherCandidate(o, seen, asking)) continue;
     const double gap_s = std::max(0.0, static_cast<double>(seen.stamp_ns - o.stamp_ns) / 1e9);
+    const double apart = std::hypot(seen.x_m - o.x_m, seen.y_m - o.y_m);
+    // On the very spot, whatever either was judged (a filter that slid onto
+    // a still blob makes it look like walking for its first half second).
+    if (apart <= kSameSpotM && (!best || best_slack < kSameSpotM - apart)) {
+      best_slack = kSameSpotM - apart;
+      best = i;
+      continue;
+    }
     double allowed = params_.same_place_m + params_.range_error_fraction * std::max(seen.range_m, o.range_m);
     const bool one_walks = o.motion == Motion::kWalking || motion == Motion::kWalking;
     const bool one_still = o.motion == Motion::kStill || motion == Motion::kStill;
@@ -140,7 +187,7 @@ std::optional<std::size_t> AlarmLogic::findNear(const Remembered& seen, Motion m
     } else if (one_walks) {
       continue;  // a walker is not the suitcase it walks past, nor the other way round
     }
-    const double slack = allowed - std::hypot(seen.x_m - o.x_m, seen.y_m - o.y_m);
+    const double slack = allowed - apart;
     if (slack >= 0.0 && (!best || slack > best_slack)) {
       best_slack = slack;
       best = i;
@@ -149,7 +196,26 @@ std::optional<std::size_t> AlarmLogic::findNear(const Remembered& seen, Motion m
   return best;
 }
 
-AlarmEvent AlarmLogic::remember(const Remembered& seen, Motion motion, const TrackObservation& obs) {
+bool AlarmLogic::nearerToAnotherCandidate(const Remembered& object, const Remembered& seen,
+                                          const Follower& asking) const {
+  const double here = std::hypot(seen.x_m - object.x_m, seen.y_m - object.y_m);
+  for (const Follower& f : followers_) {
+    if (&f == &asking || !f.candidate.active) continue;
+    const Remembered& other = f.candidate.last;
+    if (!other.has_position || seen.stamp_ns - other.stamp_ns > kJustNowNs) continue;
+    if (std::hypot(other.x_m - object.x_m, other.y_m - object.y_m) < here) return true;
+  }
+  return false;
+}
+
+bool AlarmLogic::followedByAnother(std::size_t object, const Follower& asking) const {
+  for (const Follower& f : followers_)
+    if (&f != &asking && f.following == object) return true;
+  return false;
+}
+
+AlarmEvent AlarmLogic::remember(const Remembered& seen, Motion motion, const TrackObservation& obs,
+                                Follower& follower) {
   // A new object: remember it (overwriting the oldest when full) and alarm.
   std::size_t slot = count_;
   if (count_ < kMaxObjects) {
@@ -157,10 +223,13 @@ AlarmEvent AlarmLogic::remember(const Remembered& seen, Motion motion, const Tra
   } else {
     slot = oldest_;
     oldest_ = (oldest_ + 1) % kMaxObjects;
+    // A filter that followed the object overwritten follows nothing now.
+    for (Follower& f : followers_)
+      if (f.following == slot) f.following.reset();
   }
   objects_[slot] = seen;
   objects_[slot].motion = motion;
-  following_ = slot;
+  follower.following = slot;
   AlarmEvent e;
   e.id = next_id_++;
   e.stamp_ns = obs.stamp_ns;
@@ -176,50 +245,53 @@ AlarmEvent AlarmLogic::remember(const Remembered& seen, Motion motion, const Tra
   return e;
 }
 
-std::optional<AlarmEvent> AlarmLogic::update(const TrackObservation& obs) {
+std::optional<AlarmEvent> AlarmLogic::update(const TrackObservation& obs, int target) {
+  CV_Assert(target >= 0 && target < kMaxTrackTargets);
+  Follower& f = followers_[static_cast<std::size_t>(target)];
   if (!pass_start_m_) pass_start_m_ = obs.route_distance_m;
   if (!obs.confirmed || obs.route_distance_m - *pass_start_m_ < params_.settle_m) {
-    following_.reset();
-    candidate_.active = false;
+    f.following.reset();
+    f.candidate.active = false;
     return std::nullopt;
   }
   if (!obs.passing) return std::nullopt;
   const double azimuth = panorama_.azimuthDeg(obs.estimate.x_px);
   const Remembered seen = sighting(obs, azimuth);
-  if (following_) {
-    Remembered& o = objects_[*following_];
+  if (f.following) {
+    Remembered& o = objects_[*f.following];
     if (std::abs(azimuthDifferenceDeg(azimuth, o.azimuth_deg)) <= params_.max_step_deg) {
       // The same object, followed. Followed longer, it shows better whether
       // it walks: a walker that came straight at the robot (its motion all
       // along the line of sight, within the range error) is known now.
       const Motion motion =
-          motionOf(following_since_, seen) == Motion::kWalking ? Motion::kWalking : o.motion;
+          motionOf(f.following_since, seen) == Motion::kWalking ? Motion::kWalking : o.motion;
       o = seen;
       o.motion = motion;
       return std::nullopt;
     }
-    following_.reset();  // the filter jumped to another blob: judge it afresh
+    f.following.reset();  // the filter jumped to another blob: judge it afresh
   }
-  if (candidate_.active &&
-      std::abs(azimuthDifferenceDeg(azimuth, candidate_.last.azimuth_deg)) > params_.max_step_deg)
-    candidate_.active = false;
+  Candidate& candidate = f.candidate;
+  if (candidate.active &&
+      std::abs(azimuthDifferenceDeg(azimuth, candidate.last.azimuth_deg)) > params_.max_step_deg)
+    candidate.active = false;
   const TrackStart here{obs.stamp_ns, seen.x_m, seen.y_m, seen.range_m};
-  if (!candidate_.active) {
-    candidate_.active = true;
-    candidate_.first = here;
+  if (!candidate.active) {
+    candidate.active = true;
+    candidate.first = here;
   }
-  candidate_.last = seen;
-  const double followed_s = static_cast<double>(obs.stamp_ns - candidate_.first.ns) / 1e9;
+  candidate.last = seen;
+  const double followed_s = static_cast<double>(obs.stamp_ns - candidate.first.ns) / 1e9;
   if (followed_s < params_.alarm_after_s) return std::nullopt;
-  const Motion motion = motionOf(candidate_.first, seen);
-  if (footSpeedMps(candidate_.first, seen) > params_.implausible_speed_mps) {
-    candidate_.first = here;  // not one object yet: follow it afresh
+  const Motion motion = motionOf(candidate.first, seen);
+  if (footSpeedMps(candidate.first, seen) > params_.implausible_speed_mps) {
+    candidate.first = here;  // not one object yet: follow it afresh
     return std::nullopt;
   }
-  candidate_.active = false;
-  following_since_ = candidate_.first;
-  if (auto near = findNear(seen, motion)) {
-    following_ = near;
+  candidate.active = false;
+  f.following_since = candidate.first;
+  if (auto near = findNear(seen, motion, f)) {
+    f.following = near;
     Remembered& o = objects_[*near];
     // Walking once is a walker; else a still sighting settles an unsure one.
     const Motion was = o.motion;
@@ -229,7 +301,7 @@ std::optional<AlarmEvent> AlarmLogic::update(const TrackObservation& obs) {
                                                                        : Motion::kUnsure;
     return std::nullopt;
   }
-  return remember(seen, motion, obs);
+  return remember(seen, motion, obs, f);
 }
 
 }  // namespace vigil::app

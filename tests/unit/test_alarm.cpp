@@ -242,6 +242,104 @@ TEST(AlarmLogic, AFootThatJumpsFasterThanAnyoneWalksDoesNotAlarm) {
   EXPECT_EQ(logic.alarmsRaised(), 0u);
 }
 
+// Two filters at once (AnomalyTaskParams::targets): the object memory is
+// shared, each filter is followed on its own.
+TEST(AlarmLogic, TwoFiltersOnTwoObjectsAlarmTwiceAndOnOneObjectOnce) {
+  AlarmLogic logic({}, kSpec, "robust");
+  logic.update(seen(0.0, 0.0, 0.0f, false), 0);
+  logic.update(seen(0.0, 0.0, 0.0f, false), 1);
+  // A walker (filter 0) and, 3 m from it, a suitcase (filter 1), the same frames.
+  int walker = 0;
+  int suitcase = 0;
+  for (double t = 0.0; t <= 2.0; t += 1.0 / 15.0) {
+    walker += logic.update(placed(5.0 + t, 2.0 + 0.25 * t, 100.0f, 4.0 + 1.1 * t, 6.0), 0) ? 1 : 0;
+    suitcase += logic.update(placed(5.0 + t, 2.0 + 0.25 * t, 400.0f, 3.0, -2.0), 1) ? 1 : 0;
+  }
+  EXPECT_EQ(walker, 1);
+  EXPECT_EQ(suitcase, 1);
+  // Both filters on one new object from the same frame (before either had
+  // confirmed, both masks had it): one alarm.
+  int both = 0;
+  for (double t = 0.0; t <= 1.0; t += 1.0 / 15.0) {
+    both += logic.update(placed(20.0 + t, 6.0, 250.0f, 9.0, 3.0), 0) ? 1 : 0;
+    both += logic.update(placed(20.0 + t, 6.0, 251.0f, 9.0, 3.0), 1) ? 1 : 0;
+  }
+  EXPECT_EQ(both, 1);
+  EXPECT_EQ(logic.alarmsRaised(), 3u);
+}
+
+TEST(AlarmLogic, AStillObjectBesideAWalkerFollowedByTheOtherFilterIsNew) {
+  // Lab seed 1: filter 0 follows the walker, filter 1 finds the suitcase
+  // 1 m from it. Alone, a still sighting that near a walker seen just now is
+  // "the walker, stopped"; but the walker is seen at this instant elsewhere.
+  AlarmLogic logic({}, kSpec, "robust");
+  logic.update(seen(0.0, 0.0, 0.0f, false), 0);
+  logic.update(seen(0.0, 0.0, 0.0f, false), 1);
+  int alarms = 0;
+  for (double t = 0.0; t <= 1.0; t += 1.0 / 15.0)
+    alarms += logic.update(placed(5.0 + t, 2.0, 100.0f, 4.0 + 1.1 * t, 3.0), 0) ? 1 : 0;
+  EXPECT_EQ(alarms, 1);
+  for (double t = 1.0 + 1.0 / 15.0; t <= 2.5; t += 1.0 / 15.0) {
+    alarms +=
+        logic.update(placed(5.0 + t, 2.0, 100.0f + static_cast<float>(t), 4.0 + 1.1 * t, 3.0), 0) ? 1 : 0;
+    alarms += logic.update(placed(5.0 + t, 2.0, 160.0f, 5.5, 3.5), 1) ? 1 : 0;
+  }
+  EXPECT_EQ(alarms, 2);
+  // Filter 0 alone, the same sightings: the suitcase is taken for the walker.
+  AlarmLogic single({}, kSpec, "robust");
+  single.update(seen(0.0, 0.0, 0.0f, false));
+  int single_alarms = 0;
+  for (double t = 0.0; t <= 1.0; t += 1.0 / 15.0)
+    single_alarms += single.update(placed(5.0 + t, 2.0, 100.0f, 4.0 + 1.1 * t, 3.0)) ? 1 : 0;
+  single.update(seen(6.1, 2.0, 100.0f, false));
+  for (double t = 1.2; t <= 2.5; t += 1.0 / 15.0)
+    single_alarms += single.update(placed(5.0 + t, 2.0, 160.0f, 5.5, 3.5)) ? 1 : 0;
+  EXPECT_EQ(single_alarms, 1);
+}
+
+TEST(AlarmLogic, ASightingOnTheVerySpotOfARememberedObjectIsIt) {
+  // Corridor seed 2: the second filter slid onto the suitcase, already
+  // alarmed, from beside it; over its first half second its foot moved, and
+  // "walking" it was not taken for the still suitcase: a second alarm.
+  AlarmLogic logic({}, kSpec, "robust");
+  logic.update(seen(0.0, 0.0, 0.0f, false), 0);
+  logic.update(seen(0.0, 0.0, 0.0f, false), 1);
+  EXPECT_EQ(follow(logic, 10.0, 1.0, 300.0f, 3.55, 0.28, 0.0, 0.0), 1);
+  int alarms = 0;
+  for (double t = 0.0; t <= 0.6; t += 1.0 / 15.0) {
+    const double x = 3.54 - 1.0 * (0.6 - t);  // slides 0.6 m onto it in 0.6 s
+    alarms += logic.update(placed(20.0 + t, 6.0, 330.0f + static_cast<float>(t), x, 0.27, 2.8), 1) ? 1 : 0;
+  }
+  EXPECT_EQ(alarms, 0);
+  EXPECT_EQ(logic.alarmsRaised(), 1u);
+}
+
+TEST(AlarmLogic, ClearBlobColumnsTakesTheWholeBlobAndNothingBeyondIt) {
+  cv::Mat mask = cv::Mat::zeros(128, 720, CV_8UC1);
+  mask(cv::Rect(100, 20, 80, 100)).setTo(255);  // a near walker, 80 columns wide
+  mask(cv::Rect(182, 60, 10, 10)).setTo(255);   // a suitcase past one empty column
+  dsp::TrackEstimate e;
+  e.x_px = 140.0f;
+  e.y_px = 64.0f;
+  clearBlobColumns(mask, e, 25, 180);
+  EXPECT_EQ(cv::countNonZero(mask(cv::Rect(0, 0, 182, 128))), 0);
+  EXPECT_EQ(cv::countNonZero(mask(cv::Rect(182, 0, 10, 128))), 100);
+  // Across the seam; the window is cleared even where it is empty.
+  mask.setTo(0);
+  mask(cv::Rect(700, 50, 20, 20)).setTo(255);
+  mask(cv::Rect(0, 50, 30, 20)).setTo(255);
+  e.x_px = 5.0f;
+  clearBlobColumns(mask, e, 25, 180);
+  EXPECT_EQ(cv::countNonZero(mask), 0);
+  // At most max_columns: a band of pixels across the whole panorama.
+  mask.setTo(0);
+  mask.row(10).setTo(255);
+  e.x_px = 360.0f;
+  clearBlobColumns(mask, e, 25, 180);
+  EXPECT_EQ(cv::countNonZero(mask), 720 - 180);
+  EXPECT_EQ(cv::countNonZero(mask(cv::Rect(270, 0, 180, 128))), 0);
+}
+
 TEST(AlarmLogic, FootRangeFromTheCameraHeight) {
   AlarmParams p;  // camera 1.30 m above the floor, range capped at 12 m
   EXPECT_NEAR(footRange(-45.0, p), 1.30, 1e-12);

@@ -48,6 +48,10 @@
 
 namespace vigil::app {
 
+// Most objects followed at once (AnomalyTaskParams::targets): each has its
+// own filter and gate, and AlarmLogic its own following state for it.
+inline constexpr int kMaxTrackTargets = 4;
+
 struct AlarmParams {
   double same_object_azimuth_deg = 30.0;
   double same_object_route_m = 3.0;
@@ -137,13 +141,22 @@ double footRange(double foot_elevation_deg, const AlarmParams& params);
 // window holds no anomaly pixel at or below it.
 float footRow(const cv::Mat& mask, const dsp::TrackEstimate& estimate, int window);
 
+// Clears the columns of the blob under the estimate, for the next target's
+// filter: the estimate's `window` columns and, on either side, each next
+// column that holds an anomaly pixel (azimuth wraps), at most max_columns in
+// all. Whole columns: a walker's head, body and legs are one object however
+// the opening cuts them. Allocates nothing.
+void clearBlobColumns(cv::Mat& mask, const dsp::TrackEstimate& estimate, int window, int max_columns);
+
 class AlarmLogic {
  public:
   AlarmLogic(AlarmParams params, dsp::PanoramaSpec panorama, std::string_view method);
 
   // An alarm when a confirmed track is an object not alarmed before in this
-  // pass. Allocates nothing.
-  std::optional<AlarmEvent> update(const TrackObservation& observation);
+  // pass. `target` is which filter's track it is (0 .. kMaxTrackTargets-1):
+  // each is followed on its own, the objects are remembered for all of
+  // them, so two filters on one object alarm once. Allocates nothing.
+  std::optional<AlarmEvent> update(const TrackObservation& observation, int target = 0);
   // Start of a pass: every object may alarm again.
   void newPass();
 
@@ -186,20 +199,32 @@ class AlarmLogic {
   static constexpr std::size_t kMaxObjects = 64;
 
   static Remembered sighting(const TrackObservation& obs, double azimuth_deg);
-  std::optional<std::size_t> findNear(const Remembered& seen, Motion motion) const;
   std::optional<std::size_t> findNearByBearing(double route_m, double azimuth_deg,
                                                std::int64_t stamp_ns) const;
-  AlarmEvent remember(const Remembered& seen, Motion motion, const TrackObservation& obs);
+  // What one filter's track is doing.
+  struct Follower {
+    std::optional<std::size_t> following;  // the object the confirmed track is
+    TrackStart following_since;            // where following it began
+    Candidate candidate;
+  };
+  std::optional<std::size_t> findNear(const Remembered& seen, Motion motion, const Follower& asking) const;
+  bool followedByAnother(std::size_t object, const Follower& asking) const;
+  bool nearerToAnotherCandidate(const Remembered& object, const Remembered& seen,
+                                const Follower& asking) const;
+  // "Just now" for another filter's sighting: two anomaly frames at 15 Hz.
+  static constexpr std::int64_t kJustNowNs = 150'000'000;
+  // Within this of a remembered object, a sighting is it, whatever the motion.
+  static constexpr double kSameSpotM = 0.3;
+  // Remembers a new object, followed by `follower` from now on.
+  AlarmEvent remember(const Remembered& seen, Motion motion, const TrackObservation& obs, Follower& follower);
 
   AlarmParams params_;
   dsp::PanoramaSpec panorama_;
   std::array<char, 16> method_{};
   std::array<Remembered, kMaxObjects> objects_{};
   std::size_t count_ = 0;
-  std::size_t oldest_ = 0;                // overwritten first when the memory is full
-  std::optional<std::size_t> following_;  // the object the confirmed track is
-  TrackStart following_since_;            // where following it began
-  Candidate candidate_;
+  std::size_t oldest_ = 0;  // overwritten first when the memory is full
+  std::array<Follower, kMaxTrackTargets> followers_{};
   std::optional<double> pass_start_m_;  // route position of the pass's first observation
   std::uint32_t next_id_ = 1;
 };
