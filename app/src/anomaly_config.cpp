@@ -104,9 +104,14 @@ void readRobust(Reader& rd, const toml::table& t, dsp::RobustAnomalyParams& p) {
   p.texture_floor = rd.number(t, "robust", "texture_floor", p.texture_floor);
 }
 
-void readTracker(Reader& rd, const toml::table& t, dsp::ParticleTrackerParams& p) {
+void readTracker(Reader& rd, const toml::table& t, dsp::ParticleTrackerParams& p, int& targets) {
   rd.checkKeys(t, "tracker",
-               {"particles", "window", "roulette_fraction", "sigma_x_px", "sigma_y_px", "tie_share", "seed"});
+               {"particles", "window", "roulette_fraction", "sigma_x_px", "sigma_y_px", "tie_share", "seed",
+                "targets"});
+  targets = rd.integer(t, "tracker", "targets", 1, targets);
+  if (targets > kMaxTrackTargets)
+    rd.fail(rd.regionOf(t, "targets"),
+            "'tracker.targets' must be at most " + std::to_string(kMaxTrackTargets));
   p.particles = rd.integer(t, "tracker", "particles", 1, p.particles);
   p.window = rd.integer(t, "tracker", "window", 1, p.window);
   if (p.window % 2 == 0) rd.fail(rd.regionOf(t, "window"), "'tracker.window' must be odd");
@@ -177,7 +182,7 @@ Expected<AnomalyTaskParams> parseAnomalyConfig(std::string_view toml_text, std::
   if (const auto* t = rd.table(root, "", "sparse", false)) readSparse(rd, *t, p.detector.sparse);
   if (const auto* t = rd.table(root, "", "dense", false)) readDense(rd, *t, p.detector.dense);
   if (const auto* t = rd.table(root, "", "robust", false)) readRobust(rd, *t, p.detector.robust);
-  if (const auto* t = rd.table(root, "", "tracker", false)) readTracker(rd, *t, p.tracker);
+  if (const auto* t = rd.table(root, "", "tracker", false)) readTracker(rd, *t, p.tracker, p.targets);
   if (const auto* t = rd.table(root, "", "gate", false)) readGate(rd, *t, p.gate);
   if (const auto* t = rd.table(root, "", "alarm", false)) readAlarm(rd, *t, p.alarm);
   if (rd.failed()) return rd.error();

@@ -79,8 +79,7 @@ Firmware::Firmware(const FirmwareParams& params, const FirmwareDevices& devices,
       mission_(params.mission),
       selector_(params.selector),
       anomaly_unwarper_(std::move(anomaly_unwarper)),
-      detector_(std::move(detector)),
-      gate_(params.anomaly.gate) {
+      detector_(std::move(detector)) {
   transitions_.reserve(kTransitionHistory);
   teach_frontend_.emplace(unwarper_.mapX(), unwarper_.mapY(), unwarper_.inputSize(),
                           params_.navigator.frame_channels);
@@ -97,7 +96,14 @@ Firmware::Firmware(const FirmwareParams& params, const FirmwareDevices& devices,
   if (detector_) {
     const cv::Size size(anomaly_spec_.width, anomaly_spec_.height);
     anomaly_input_.raw.create(params_.camera.image_height, params_.camera.image_width, CV_8UC3);
-    tracker_.emplace(size, params_.anomaly.tracker);
+    CV_Assert(params_.anomaly.targets >= 1 && params_.anomaly.targets <= kMaxTrackTargets);
+    targets_.reserve(static_cast<std::size_t>(params_.anomaly.targets));
+    for (int k = 0; k < params_.anomaly.targets; ++k) {
+      dsp::ParticleTrackerParams tp = params_.anomaly.tracker;
+      tp.seed += static_cast<std::uint64_t>(k);  // one cloud per target, each reproducible
+      targets_.push_back({dsp::ParticleTracker(size, tp), dsp::TrackGate(params_.anomaly.gate)});
+    }
+    target_mask_.create(size, CV_8UC1);
     alarm_logic_.emplace(params_.anomaly.alarm, anomaly_spec_, detector_->name());
     for (AlarmSlot& slot : alarm_slots_) {
       slot.live.create(size, CV_8UC3);
@@ -632,8 +638,10 @@ void Firmware::anomaly(std::int64_t now_ns) {
   if (!detector_) return;
   AnomalyInput& in = anomaly_input_;
   if (new_pass_.exchange(false, std::memory_order_acq_rel)) {
-    tracker_->reset(params_.anomaly.tracker.seed);
-    gate_.reset();
+    for (std::size_t k = 0; k < targets_.size(); ++k) {
+      targets_[k].tracker.reset(params_.anomaly.tracker.seed + k);
+      targets_[k].gate.reset();
+    }
     alarm_logic_->newPass();
     in.full.store(false, std::memory_order_release);  // a frame from the last pass
     return;
@@ -678,9 +686,9 @@ void Firmware::anomaly(std::int64_t now_ns) {
   } else {
     detector_->detect(anomaly_live_, anomaly_ref_, anomaly_mask_);
   }
-  // Paper §5: the particle filter on the mask, the gate for persistence.
-  const dsp::TrackEstimate& estimate = tracker_->step(anomaly_mask_);
-  gate_.update(estimate);
+  // Paper §5: the particle filter on the mask, the gate for persistence; one
+  // per target, each after the first on the mask less the columns of the
+  // blobs that the confirmed ones before it hold.
   AnomalyStatus& st = anomaly_status_;
   st.stamp_ns = in.stamp_ns;
   st.frame_sequence = in.sequence;
@@ -689,48 +697,66 @@ void Firmware::anomaly(std::int64_t now_ns) {
   st.route_distance_m = nav.distance_m;
   st.reference = matched;
   st.anomaly_pixels = cv::countNonZero(anomaly_mask_);
-  st.estimate = estimate;
-  st.track_confirmed = gate_.present();
-  TrackObservation observation{in.stamp_ns, in.sequence,     nav.distance_m,
-                               estimate,    gate_.present(), gate_.passes(estimate)};
-  if (in.has_pose && observation.passing) {
-    // The blob's foot on the floor, seen from the camera's height, in the
-    // direction of the estimate's azimuth (to the left of the robot's heading).
-    const AlarmParams& ap = params_.anomaly.alarm;
-    const double foot_elevation =
-        anomaly_spec_.elevationDeg(footRow(anomaly_mask_, estimate, params_.anomaly.tracker.window));
-    const double range = footRange(foot_elevation, ap);
-    const double bearing =
-        in.heading_rad + anomaly_spec_.azimuthDeg(estimate.x_px) * (3.14159265358979323846 / 180.0);
-    observation.has_position = true;
-    observation.range_m = range;
-    observation.bearing_rad = bearing;
-    observation.x_m = in.x_m + range * std::cos(bearing);
-    observation.y_m = in.y_m + range * std::sin(bearing);
+  const int window = params_.anomaly.tracker.window;
+  std::optional<AlarmEvent> first_alarm;
+  for (std::size_t k = 0; k < targets_.size(); ++k) {
+    TrackTarget& target = targets_[k];
+    const cv::Mat& mask = k == 0 ? anomaly_mask_ : target_mask_;
+    const dsp::TrackEstimate& estimate = target.tracker.step(mask);
+    target.gate.update(estimate);
+    if (k == 0) {
+      st.estimate = estimate;
+      st.track_confirmed = target.gate.present();
+    }
+    TrackObservation observation{in.stamp_ns, in.sequence,           nav.distance_m,
+                                 estimate,    target.gate.present(), target.gate.passes(estimate)};
+    if (in.has_pose && observation.passing) {
+      // The blob's foot on the floor, seen from the camera's height, in the
+      // direction of the estimate's azimuth (to the left of the robot's heading).
+      const AlarmParams& ap = params_.anomaly.alarm;
+      const double foot_elevation = anomaly_spec_.elevationDeg(footRow(mask, estimate, window));
+      const double range = footRange(foot_elevation, ap);
+      const double bearing =
+          in.heading_rad + anomaly_spec_.azimuthDeg(estimate.x_px) * (3.14159265358979323846 / 180.0);
+      observation.has_position = true;
+      observation.range_m = range;
+      observation.bearing_rad = bearing;
+      observation.x_m = in.x_m + range * std::cos(bearing);
+      observation.y_m = in.y_m + range * std::sin(bearing);
+    }
+    if (const auto alarm = alarm_logic_->update(observation, static_cast<int>(k))) {
+      if (!queueAlarm(*alarm, target.tracker)) ++alarms_dropped_;  // it still fires, its snapshot is lost
+      if (!first_alarm) first_alarm = alarm;
+    }
+    if (k + 1 == targets_.size()) continue;
+    if (k == 0) anomaly_mask_.copyTo(target_mask_);  // the next filters' mask
+    if (target.gate.present() || observation.passing)
+      clearBlobColumns(target_mask_, estimate, window, target_mask_.cols / 4);
   }
-  const auto alarm = alarm_logic_->update(observation);
   in.full.store(false, std::memory_order_release);
-  if (!alarm) return;
+  if (!first_alarm) return;
   st.alarms = alarm_logic_->alarmsRaised();
-  const std::size_t filled = alarm_filled_.load(std::memory_order_relaxed);
-  if (filled - alarm_written_.load(std::memory_order_acquire) == kAlarmSlots) {
-    ++alarms_dropped_;  // io is behind: the alarm still fires, its snapshot is lost
-  } else {
-    AlarmSlot& slot = alarm_slots_[filled % kAlarmSlots];
-    slot.event = *alarm;
-    anomaly_live_.copyTo(slot.live);
-    anomaly_ref_.copyTo(slot.reference);
-    anomaly_mask_.copyTo(slot.mask);
-    slot.particles_x.assign(tracker_->xs().begin(), tracker_->xs().end());
-    slot.particles_y.assign(tracker_->ys().begin(), tracker_->ys().end());
-    alarm_filled_.store(filled + 1, std::memory_order_release);
-  }
+  const AlarmEvent& alarm = *first_alarm;
   MissionDetail why;
   std::snprintf(why.text.data(), why.text.size(),
-                "alarm %u (%.*s): azimuth %.0f deg, elevation %.0f deg, at %.2f m", alarm->id,
-                static_cast<int>(alarm->methodName().size()), alarm->methodName().data(), alarm->azimuth_deg,
-                alarm->elevation_deg, alarm->route_distance_m);
+                "alarm %u (%.*s): azimuth %.0f deg, elevation %.0f deg, at %.2f m", alarm.id,
+                static_cast<int>(alarm.methodName().size()), alarm.methodName().data(), alarm.azimuth_deg,
+                alarm.elevation_deg, alarm.route_distance_m);
   transition(MissionInput::kAnomalyAlarm, now_ns, why);
+}
+
+bool Firmware::queueAlarm(const AlarmEvent& alarm, const dsp::ParticleTracker& tracker) {
+  const std::size_t filled = alarm_filled_.load(std::memory_order_relaxed);
+  if (filled - alarm_written_.load(std::memory_order_acquire) == kAlarmSlots) return false;  // io is behind
+  AlarmSlot& slot = alarm_slots_[filled % kAlarmSlots];
+  slot.event = alarm;
+  anomaly_live_.copyTo(slot.live);
+  anomaly_ref_.copyTo(slot.reference);
+  anomaly_mask_.copyTo(slot.mask);
+  slot.particles_x.assign(tracker.xs().begin(), tracker.xs().end());
+  slot.particles_y.assign(tracker.ys().begin(), tracker.ys().end());
+  alarm_filled_.store(filled + 1, std::memory_order_release);
+  return true;
 }
 
 // ---------------------------------------------------------------------------

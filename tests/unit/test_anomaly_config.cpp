@@ -86,6 +86,7 @@ TEST(AnomalyConfig, ShippedFileEqualsTheBuiltInDefaults) {
   EXPECT_FLOAT_EQ(r->tracker.sigma_x_px, d.tracker.sigma_x_px);
   EXPECT_FLOAT_EQ(r->tracker.sigma_y_px, d.tracker.sigma_y_px);
   EXPECT_FLOAT_EQ(r->tracker.tie_share, d.tracker.tie_share);
+  EXPECT_EQ(r->targets, d.targets);
   EXPECT_EQ(r->tracker.seed, d.tracker.seed);
   EXPECT_FLOAT_EQ(r->gate.min_weight_share, d.gate.min_weight_share);
   EXPECT_EQ(r->gate.min_anomaly_pixels, d.gate.min_anomaly_pixels);
@@ -119,7 +120,11 @@ TEST(AnomalyConfig, ErrorsNameTheFileLineAndKey) {
   EXPECT_NE(errorOf("[dense]\nrgb_threshold = \"high\"\n").find("'dense.rgb_threshold' must be an integer"),
             std::string::npos);
   EXPECT_NE(errorOf("[tracker]\nwindow = 24\n").find("'tracker.window' must be odd"), std::string::npos);
-  EXPECT_NE(errorOf("[tracker]\ntie_share = 0\n").find("'tracker.tie_share' must be in (0, 1]"), std::string::npos);
+  EXPECT_NE(errorOf("[tracker]\ntie_share = 0\n").find("'tracker.tie_share' must be in (0, 1]"),
+            std::string::npos);
+  EXPECT_NE(errorOf("[tracker]\ntargets = 5\n").find("'tracker.targets' must be at most 4"),
+            std::string::npos);
+  EXPECT_NE(errorOf("[tracker]\ntargets = 0\n").find("'tracker.targets'"), std::string::npos);
   EXPECT_NE(errorOf("[gate]\nmin_weight_share = 1.5\n").find("a.toml:2"), std::string::npos);
   EXPECT_NE(errorOf("method = \"magic\"\n").find("unknown anomaly method 'magic'"), std::string::npos);
   EXPECT_NE(errorOf("[dense]\nopening_size = 4\n").find("[dense]"), std::string::npos);

@@ -5,6 +5,7 @@
 // seen on does not alarm again; nothing alarms before it appears.
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <filesystem>
 #include <string>
 #include <vector>
@@ -35,6 +36,16 @@ void teachTheLine(Rig& rig) {
   ASSERT_TRUE(std::filesystem::exists(rig.route_file));
 }
 
+// A smooth scene, so that the unwarped panorama has texture to match: taught,
+// then patrolled for 2 s.
+void teachAndPatrolTwoSeconds(Rig& rig) {
+  rig.texture = vigil::test::texture({640, 480}, 7, 2.0);
+  teachTheLine(rig);
+  rig.firmware->press(MissionInput::kPatrolButton, rig.clock.now());
+  ASSERT_EQ(rig.firmware->state(), MissionState::kPatrol) << rig.firmware->patrolRefusal();
+  rig.runFor(2 * kNsPerS);
+}
+
 int alarmLines(const Rig& rig) {
   const auto alarms = rig.events("alarm");
   for (const auto& j : alarms)
@@ -44,12 +55,7 @@ int alarmLines(const Rig& rig) {
 
 TEST(FirmwareAnomaly, AnObjectInViewRaisesOneAlarmWithEventSnapshotLampAndSiren) {
   Rig rig;
-  // A smooth scene, so that the unwarped panorama has texture to match.
-  rig.texture = vigil::test::texture({640, 480}, 7, 2.0);
-  teachTheLine(rig);
-  rig.firmware->press(MissionInput::kPatrolButton, rig.clock.now());
-  ASSERT_EQ(rig.firmware->state(), MissionState::kPatrol) << rig.firmware->patrolRefusal();
-  rig.runFor(2 * kNsPerS);
+  ASSERT_NO_FATAL_FAILURE(teachAndPatrolTwoSeconds(rig));
   EXPECT_GT(rig.firmware->anomalyStatus().frames_processed, 20u);
   EXPECT_TRUE(rig.firmware->alarms().empty()) << "nothing new in view yet";
   EXPECT_FALSE(rig.outputs.get(GpioOutput::kSiren));
@@ -77,6 +83,28 @@ TEST(FirmwareAnomaly, AnObjectInViewRaisesOneAlarmWithEventSnapshotLampAndSiren)
   EXPECT_FALSE(rig.outputs.get(GpioOutput::kAlarmLamp));
   EXPECT_EQ(rig.firmware->alarms().size(), 1u);
   EXPECT_EQ(rig.outputs.activations(GpioOutput::kSiren), 1);
+}
+
+TEST(FirmwareAnomaly, TwoObjectsInViewAtOnceRaiseAnAlarmEach) {
+  // One filter follows one blob for as long as it is there; the second
+  // target's filter (AnomalyTaskParams::targets = 2) takes the other.
+  Rig rig;
+  ASSERT_NO_FATAL_FAILURE(teachAndPatrolTwoSeconds(rig));
+  ASSERT_TRUE(rig.firmware->alarms().empty());
+  // Two boxes on opposite sides of the robot, from the same frame on.
+  rig.texture = vigil::test::withBox(vigil::test::withBox(rig.texture, cv::Rect(400, 190, 70, 70), 11),
+                                     cv::Rect(170, 190, 70, 70), 12);
+  for (int i = 0; i < 80 && rig.firmware->alarms().size() < 2; ++i) {
+    rig.runFor(100 * kNsPerMs);
+    if (rig.firmware->state() == MissionState::kAlarm)
+      rig.firmware->press(MissionInput::kResetButton, rig.clock.now());
+  }
+  rig.runFor(2 * kNsPerS);
+  ASSERT_EQ(rig.firmware->alarms().size(), 2u);
+  const double apart = std::abs(vigil::app::azimuthDifferenceDeg(rig.firmware->alarms()[0].azimuth_deg,
+                                                                 rig.firmware->alarms()[1].azimuth_deg));
+  EXPECT_GT(apart, 90.0) << "one alarm per box, not two on one";
+  EXPECT_EQ(alarmLines(rig), 2);
 }
 
 TEST(FirmwareAnomaly, UnknownMethodIsRefusedAtStart) {

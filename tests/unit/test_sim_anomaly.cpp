@@ -68,8 +68,12 @@ class SimAnomaly : public ::testing::Test {
 // snapshot, the siren and the ALARM state for each, the track on the object
 // while confirmed, the walker alarmed exactly once. Not yet: the office's
 // suitcase (dark on the dark carpet) is confirmed for a single frame only, too
-// short for alarm_after_s, so only the corridor asserts its alarm.
-void expectAlarmsOnlyOnObjects(const SimSummary& s, const std::filesystem::path& out) {
+// short for alarm_after_s, so only the corridor and the lab assert its alarm;
+// the lab's walker is locked 2.1 s after it is first visible (the detector
+// has no pixel on it before), so only the corridor and the office assert the
+// lock within 1 s.
+void expectAlarmsOnlyOnObjects(const SimSummary& s, const std::filesystem::path& out,
+                               double max_person_lock_s = 1.0) {
   EXPECT_TRUE(s.completed);
   // The walker is one object however often the filter loses and re-finds it.
   EXPECT_EQ(s.person_alarms, 1);
@@ -81,7 +85,7 @@ void expectAlarmsOnlyOnObjects(const SimSummary& s, const std::filesystem::path&
   ASSERT_TRUE(s.tracking_error_px.has_value());
   ASSERT_TRUE(s.tracking_error_all_px.has_value());
   ASSERT_TRUE(s.person_lock_s.has_value());
-  EXPECT_LE(*s.person_lock_s, 1.0);
+  EXPECT_LE(*s.person_lock_s, max_person_lock_s);
   // A guard for the nearest-object figure (the suitcase too), as before.
   EXPECT_LE(*s.tracking_error_all_px, 20.0);
   std::ifstream events(out / "events" / "events.jsonl");
@@ -94,11 +98,15 @@ void expectAlarmsOnlyOnObjects(const SimSummary& s, const std::filesystem::path&
     EXPECT_TRUE(std::filesystem::exists(out / "events" / j["snapshot"].get<std::string>())) << line;
   }
   EXPECT_EQ(lines, s.alarms);
-  // The simulated operator resets each alarm: the siren sounds once per alarm.
-  EXPECT_EQ(s.metrics["anomaly"]["siren_activations"].get<int>(), s.alarms);
+  // Each alarm enters ALARM unless it is already there (two targets may
+  // alarm in one frame: corridor seed 2, the suitcase and the walker at
+  // 130.6 s); the simulated operator resets each time: the siren sounds once
+  // per entry.
   int alarm_transitions = 0;
   for (const auto& e : s.events) alarm_transitions += e.find("PATROL -> ALARM") != std::string::npos ? 1 : 0;
-  EXPECT_EQ(alarm_transitions, s.alarms);
+  EXPECT_GE(alarm_transitions, 1);
+  EXPECT_LE(alarm_transitions, s.alarms);
+  EXPECT_EQ(s.metrics["anomaly"]["siren_activations"].get<int>(), alarm_transitions);
 }
 
 TEST_F(SimAnomaly, OfficeAlarmsOnlyOnTheScenarioObjects) {
@@ -121,6 +129,19 @@ TEST_F(SimAnomaly, CorridorAlarmsOnlyOnTheScenarioObjects) {
   // The 10 px: measured 6.7 px with the tie-break on the near
   // walker, 12.0 px without it (docs/anomaly.md "Ties on a large object").
   EXPECT_LE(*s.tracking_error_px, 10.0);
+}
+
+TEST_F(SimAnomaly, LabAlarmsOnlyOnTheScenarioObjects) {
+  SimOptions opt = world("lab", 1);
+  opt.suitcase = opt.person = true;
+  opt.out_dir = vigil::test::scratchDir("sim_anomaly_lab");
+  const SimSummary s = run(opt, "lab");
+  expectAlarmsOnlyOnObjects(s, opt.out_dir, 3.0);  // measured 2.13 s
+  // The walker is in view nearly all the pass: the suitcase alarms through
+  // the second target's filter (docs/anomaly.md "Two targets").
+  EXPECT_EQ(s.suitcase_alarms, 1);
+  // Measured 9.9 px, the 10 (docs/anomaly.md "Ties on a large object").
+  EXPECT_LE(*s.tracking_error_px, 11.0);
 }
 
 void expectNoAlarms(const char* name, std::uint64_t seed) {

@@ -85,6 +85,12 @@ struct AnomalyTaskParams {
   int panorama_width = 720;
   int panorama_height = 128;
   dsp::ParticleTrackerParams tracker;
+  // Objects followed at once, each by its own §5 filter and gate: the first
+  // filter sees the whole mask, each next one the mask less the columns of
+  // the blobs that those before it hold (a walker in view takes the single
+  // filter for the whole pass, and a suitcase beside the route was never
+  // followed long enough to alarm: docs/anomaly.md "Two targets").
+  int targets = 2;
   dsp::TrackGateParams gate;
   AlarmParams alarm;
 };
@@ -198,7 +204,9 @@ class Firmware {
   }
   const cv::Mat& anomalyMask() const { return anomaly_mask_; }
   const dsp::PanoramaSpec& anomalyPanorama() const { return anomaly_spec_; }
-  const dsp::ParticleTracker* tracker() const { return tracker_ ? &*tracker_ : nullptr; }
+  const dsp::ParticleTracker* tracker() const {
+    return targets_.empty() ? nullptr : &targets_.front().tracker;
+  }
 
  private:
   Firmware(const FirmwareParams& params, const FirmwareDevices& devices, dsp::Unwarper unwarper,
@@ -235,7 +243,8 @@ class Firmware {
   void finishTeach(std::int64_t now_ns);
   Expected<void> loadRoute();
   void drainTeachSlots(std::int64_t now_ns);
-  void offerAnomalyFrame(const dsp::NavigationState& nav, const drivers::BaseOdometry& odometry, bool have_odometry);
+  void offerAnomalyFrame(const dsp::NavigationState& nav, const drivers::BaseOdometry& odometry,
+                         bool have_odometry);
   void startPass();
   void driveOutputs(std::int64_t now_ns);
   void writeAlarms();
@@ -322,13 +331,20 @@ class Firmware {
   std::optional<dsp::Unwarper> anomaly_unwarper_;
   std::optional<dsp::BilinearRemap> anomaly_frontend_;  // colour, anomaly panorama
   std::unique_ptr<dsp::AnomalyDetector> detector_;
-  std::optional<dsp::ParticleTracker> tracker_;
-  dsp::TrackGate gate_;
+  // One followed object (AnomalyTaskParams::targets): §5's filter and the gate.
+  struct TrackTarget {
+    dsp::ParticleTracker tracker;
+    dsp::TrackGate gate;
+  };
+  std::vector<TrackTarget> targets_;  // built at start-up
   std::optional<AlarmLogic> alarm_logic_;
+  // Queues an alarm's snapshot for the io task; false when the slots are full.
+  bool queueAlarm(const AlarmEvent& alarm, const dsp::ParticleTracker& tracker);
   std::vector<cv::Mat> colour_refs_;  // loaded at PATROL entry
   AnomalyInput anomaly_input_;
   AnomalyStatus anomaly_status_{};
   cv::Mat anomaly_live_, anomaly_ref_, anomaly_ref_other_, anomaly_mask_;
+  cv::Mat target_mask_;  // the mask less the columns of the blobs the earlier targets hold
   std::array<AlarmSlot, kAlarmSlots> alarm_slots_{};
   std::atomic<std::size_t> alarm_filled_{0};  // a running count: anomaly fills, io writes
   std::atomic<std::size_t> alarm_written_{0};
