@@ -688,7 +688,7 @@ void Firmware::anomaly(std::int64_t now_ns) {
   }
   // Paper §5: the particle filter on the mask, the gate for persistence; one
   // per target, each after the first on the mask less the columns of the
-  // blobs that the confirmed ones before it hold.
+  // blobs that the ones before it hold (confirmed, or passing this frame).
   AnomalyStatus& st = anomaly_status_;
   st.stamp_ns = in.stamp_ns;
   st.frame_sequence = in.sequence;

@@ -113,6 +113,14 @@ float ParticleTracker::wrapX(float x) const {
   return x;
 }
 
+// x offset folded across the azimuth seam into [-W/2, W/2].
+float ParticleTracker::seamOffsetX(float dx) const {
+  const auto w = static_cast<float>(size_.width);
+  if (dx > 0.5f * w) return dx - w;
+  if (dx < -0.5f * w) return dx + w;
+  return dx;
+}
+
 float ParticleTracker::reflectY(float y) const {
   const auto top = static_cast<float>(size_.height) - 1.0f;
   if (y < 0.0f) y = -y;
@@ -141,13 +149,7 @@ constexpr int kMaxTieRounds = 8;
 std::size_t ParticleTracker::centreAmongTied(std::size_t first, std::uint32_t best_weight) const {
   const auto threshold = static_cast<std::uint32_t>(
       std::ceil(static_cast<double>(best_weight) * static_cast<double>(params_.tie_share)));
-  const auto fw = static_cast<float>(size_.width);
   const auto reach = static_cast<float>(2 * params_.window);
-  const auto offsetX = [fw](float dx) {
-    if (dx > 0.5f * fw) return dx - fw;
-    if (dx < -0.5f * fw) return dx + fw;
-    return dx;
-  };
   std::size_t centre = first;
   for (int round = 0; round < kMaxTieRounds; ++round) {
     const std::size_t from = centre;
@@ -158,7 +160,7 @@ std::size_t ParticleTracker::centreAmongTied(std::size_t first, std::uint32_t be
     int count = 0;
     for (std::size_t i = 0; i < x_.size(); ++i) {
       if (weight_[i] < threshold) continue;
-      const float dx = offsetX(x_[i] - cx);
+      const float dx = seamOffsetX(x_[i] - cx);
       const float dy = y_[i] - cy;
       if (std::abs(dx) > reach || std::abs(dy) > reach) continue;
       sx += dx;
@@ -171,7 +173,7 @@ std::size_t ParticleTracker::centreAmongTied(std::size_t first, std::uint32_t be
     float nearest = std::numeric_limits<float>::max();
     for (std::size_t i = 0; i < x_.size(); ++i) {
       if (weight_[i] < threshold) continue;
-      const float dx = offsetX(x_[i] - cx) - mx;
+      const float dx = seamOffsetX(x_[i] - cx) - mx;
       const float dy = y_[i] - cy - my;
       const float d2 = dx * dx + dy * dy;
       if (d2 < nearest) {
@@ -272,11 +274,8 @@ const TrackEstimate& ParticleTracker::step(const cv::Mat& mask) {
     const float bx = x_[best];
     const float by = y_[best];
     const auto half = static_cast<float>(half_) + 0.5f;
-    const auto fw = static_cast<float>(w);
     const auto offset = [&](float px, float py, float& dx, float& dy) {
-      dx = px - bx;
-      if (dx > 0.5f * fw) dx -= fw;
-      if (dx < -0.5f * fw) dx += fw;
+      dx = seamOffsetX(px - bx);
       dy = py - by;
       return std::abs(dx) < half && std::abs(dy) < half;
     };

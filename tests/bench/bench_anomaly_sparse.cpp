@@ -149,12 +149,12 @@ void BM_ParticleStep(benchmark::State& state) {
 }
 
 // A near walker: 80 x 100 px, every window inside it full, so the heaviest
-// particle is found among ~50 x 75 px of tied ones (ParticleTrackerParams::
-// tie_share, the mean-shift steps to their middle).
+// particle is found among ~50 x 75 px of tied ones (the default
+// ParticleTrackerParams::tie_share, the mean-shift steps to their middle).
 void BM_ParticleStepLargeBlob(benchmark::State& state) {
   cv::Mat mask = trackingMask();
   mask(cv::Rect(300, 14, 80, 100)).setTo(255);
-  ParticleTracker tracker(cv::Size(kW, kH), {.tie_share = 0.9f});
+  ParticleTracker tracker(cv::Size(kW, kH), {});
   for (int i = 0; i < 10; ++i) tracker.step(mask);
   for (auto _ : state) benchmark::DoNotOptimize(tracker.step(mask).x_px);
 }

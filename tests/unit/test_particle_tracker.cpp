@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdio>
 #include <vector>
 
 #include <opencv2/core.hpp>
@@ -106,13 +107,16 @@ TEST(ParticleTracker, BlobAtTheSeamFromTheFirstFrame) {
 TEST(ParticleTracker, ABlobLargerThanTheWindowIsEstimatedAtItsCentre) {
   // 70 x 70: every window inside it is full and the weights tie over a 45 x 45
   // region; the estimate must still sit in its middle, not wherever the first
-  // full window is (a near walker; tie_share). Still: 1.2-2.4 px measured (the
-  // first tied particle: anywhere in the region, ~15 px). Moving 2 px per
-  // frame: 7-8 px, the lag of a filter without velocity over a wide blob.
+  // full window is (a near walker; tie_share). Still: 1.2-2.7 px measured at
+  // the default 0.9 (the first tied particle: anywhere in the region, ~15 px).
+  // Moving 2 px per frame: 7.9-8.6 px, the lag of a filter without velocity
+  // over a wide blob (printed).
   for (const std::uint64_t seed : {1ULL, 2ULL, 3ULL}) {
     const TrackRun still = track(300.0f, 64.0f, 0.0f, 0.0f, 40, 70, seed);
     EXPECT_LT(still.mean_error, 4.0) << "seed " << seed;
     const TrackRun moving = track(300.0f, 64.0f, 2.0f, 0.0f, 40, 70, seed);
+    std::printf("70x70 blob, seed %llu: still %.2f px, moving 2 px/frame %.2f px\n",
+                static_cast<unsigned long long>(seed), still.mean_error, moving.mean_error);
     EXPECT_LT(moving.mean_error, 10.0) << "seed " << seed;
   }
 }

@@ -86,6 +86,7 @@ class ParticleTracker {
   float uniform01();
   std::uint32_t windowSum(int cx, int cy) const;
   float wrapX(float x) const;
+  float seamOffsetX(float dx) const;
   float reflectY(float y) const;
   std::size_t centreAmongTied(std::size_t first, std::uint32_t best_weight) const;
 
