@@ -156,8 +156,24 @@ std::optional<std::size_t> AlarmLogic::findNear(const Remembered& seen, Motion m
   if (!seen.has_position) return findNearByBearing(seen.route_m, seen.azimuth_deg, seen.stamp_ns);
   // A walker that has just stopped is still the walker for a moment.
   constexpr double kWalkerStopsS = 2.0;
+  // On the very spot of a remembered object, it is that one, whatever
+  // either was judged (a filter that slid onto a still blob makes it look
+  // like walking for its first half second) and whoever follows what: the
+  // second filter taking up the suitcase as the first follows the walker
+  // past it, within max_step_deg, was the walker by the rule below and
+  // moved the walker's memory onto the suitcase (corridor seed 2).
   std::optional<std::size_t> best;
   double best_slack = 0.0;
+  for (std::size_t i = 0; i < count_; ++i) {
+    const Remembered& o = objects_[i];
+    if (!o.has_position) continue;
+    const double apart = std::hypot(seen.x_m - o.x_m, seen.y_m - o.y_m);
+    if (apart <= kSameSpotM && (!best || best_slack < kSameSpotM - apart)) {
+      best_slack = kSameSpotM - apart;
+      best = i;
+    }
+  }
+  if (best) return best;
   for (std::size_t i = 0; i < count_; ++i) {
     const Remembered& o = objects_[i];
     if (!o.has_position) continue;
@@ -169,16 +185,9 @@ std::optional<std::size_t> AlarmLogic::findNear(const Remembered& seen, Motion m
       continue;
     }
     // Another filter's candidate just now nearer to it: that one is it.
-    if (nearerToAnotherCandidate(o, seen, asking)) continue;
+    if (nearerToAnotherCandidate(i, seen, asking)) continue;
     const double gap_s = std::max(0.0, static_cast<double>(seen.stamp_ns - o.stamp_ns) / 1e9);
     const double apart = std::hypot(seen.x_m - o.x_m, seen.y_m - o.y_m);
-    // On the very spot, whatever either was judged (a filter that slid onto
-    // a still blob makes it look like walking for its first half second).
-    if (apart <= kSameSpotM && (!best || best_slack < kSameSpotM - apart)) {
-      best_slack = kSameSpotM - apart;
-      best = i;
-      continue;
-    }
     double allowed = params_.same_place_m + params_.range_error_fraction * std::max(seen.range_m, o.range_m);
     const bool one_walks = o.motion == Motion::kWalking || motion == Motion::kWalking;
     const bool one_still = o.motion == Motion::kStill || motion == Motion::kStill;
@@ -196,14 +205,24 @@ std::optional<std::size_t> AlarmLogic::findNear(const Remembered& seen, Motion m
   return best;
 }
 
-bool AlarmLogic::nearerToAnotherCandidate(const Remembered& object, const Remembered& seen,
+bool AlarmLogic::nearerToAnotherCandidate(std::size_t index, const Remembered& seen,
                                           const Follower& asking) const {
+  const Remembered& object = objects_[index];
   const double here = std::hypot(seen.x_m - object.x_m, seen.y_m - object.y_m);
+  // A candidate on the very spot of another remembered object is that one
+  // (the suitcase the walker left behind, lab seed 2): it claims nothing else.
+  const auto onAnother = [&](const Remembered& other) {
+    for (std::size_t j = 0; j < count_; ++j)
+      if (j != index && objects_[j].has_position &&
+          std::hypot(other.x_m - objects_[j].x_m, other.y_m - objects_[j].y_m) <= kSameSpotM)
+        return true;
+    return false;
+  };
   for (const Follower& f : followers_) {
     if (&f == &asking || !f.candidate.active) continue;
     const Remembered& other = f.candidate.last;
     if (!other.has_position || seen.stamp_ns - other.stamp_ns > kJustNowNs) continue;
-    if (std::hypot(other.x_m - object.x_m, other.y_m - object.y_m) < here) return true;
+    if (std::hypot(other.x_m - object.x_m, other.y_m - object.y_m) < here && !onAnother(other)) return true;
   }
   return false;
 }

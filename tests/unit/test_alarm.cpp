@@ -314,6 +314,66 @@ TEST(AlarmLogic, ASightingOnTheVerySpotOfARememberedObjectIsIt) {
   EXPECT_EQ(logic.alarmsRaised(), 1u);
 }
 
+TEST(AlarmLogic, ACandidateOnARememberedObjectDoesNotHideTheWalkerFromItsMemory) {
+  // Lab seed 2: the walker passed the suitcase (both alarmed) and was found
+  // again 3.5 m further on while filter 1 was taking up the suitcase afresh,
+  // its candidate nearer to the walker's last sighting than the walker now.
+  // That candidate is the suitcase (on its very spot), not the walker: the
+  // walker's memory stays open to filter 0, and no second walker alarm.
+  AlarmLogic logic({}, kSpec, "robust");
+  logic.update(seen(0.0, 0.0, 0.0f, false), 0);
+  logic.update(seen(0.0, 0.0, 0.0f, false), 1);
+  int alarms = 0;
+  for (double t = 0.0; t <= 1.0; t += 1.0 / 15.0)  // the walker, crossing at 1.1 m/s
+    alarms +=
+        logic.update(placed(1.0 + t, 2.0, 200.0f + static_cast<float>(t), 6.2 + 1.1 * t, -0.5), 0) ? 1 : 0;
+  logic.update(seen(1.1, 2.0, 200.0f, false), 0);
+  EXPECT_EQ(alarms, 1);
+  for (double t = 0.0; t <= 0.8; t += 1.0 / 15.0)  // the suitcase, 2.3 m from where the walker was
+    alarms += logic.update(placed(3.5 + t, 2.5, 160.0f, 5.17, 0.43), 1) ? 1 : 0;
+  logic.update(seen(4.4, 2.5, 160.0f, false), 1);
+  EXPECT_EQ(alarms, 2);
+  for (int k = 0; k <= 12; ++k) {
+    const double t = 4.5 + k / 15.0;
+    alarms += logic.update(placed(t, 2.6, 300.0f + static_cast<float>(k), 8.0 + 0.07 * k, 2.93), 0) ? 1 : 0;
+    if (k >= 1) alarms += logic.update(placed(t, 2.6, 160.0f, 5.22, 0.61), 1) ? 1 : 0;
+  }
+  EXPECT_EQ(alarms, 2);
+  EXPECT_EQ(logic.alarmsRaised(), 2u);
+}
+
+TEST(AlarmLogic, ASightingOnARememberedSpotIsThatObjectWhateverIsFollowedBesideIt) {
+  // Corridor seed 2 (tie_share 0.8): filter 0 follows the walker past the
+  // suitcase, 14.6 deg from it, as filter 1 takes the suitcase up afresh.
+  // "Followed by another just now at the same azimuth" made that the walker
+  // and moved the walker's memory onto the suitcase; found again elsewhere a
+  // few seconds later, the walker alarmed a second time.
+  AlarmLogic logic({}, kSpec, "robust");
+  logic.update(seen(0.0, 0.0, 0.0f, false), 0);
+  logic.update(seen(0.0, 0.0, 0.0f, false), 1);
+  int alarms = 0;
+  for (double t = 0.0; t <= 0.8; t += 1.0 / 15.0)  // the suitcase, az 172.4
+    alarms += logic.update(placed(1.0 + t, 2.0, 344.8f, 3.57, 0.25), 1) ? 1 : 0;
+  logic.update(seen(1.9, 2.0, 344.8f, false), 1);
+  EXPECT_EQ(alarms, 1);
+  for (int k = 0; k <= 27; ++k) {  // the walker, az 187, crossing at 1.1 m/s
+    const double t = 2.0 + k / 15.0;
+    alarms += logic.update(placed(t, 2.2, 374.0f, 3.28, -3.0 + 1.1 * (t - 2.0)), 0) ? 1 : 0;
+    if (k >= 16) alarms += logic.update(placed(t, 2.2, 344.8f, 3.56, 0.22), 1) ? 1 : 0;
+  }
+  logic.update(seen(3.9, 2.2, 374.0f, false), 0);
+  EXPECT_EQ(alarms, 2);
+  for (int k = 1; k <= 30; ++k)  // filter 1 stays on the suitcase
+    logic.update(placed(3.9 + k / 15.0, 2.3, 344.8f, 3.56, 0.22), 1);
+  for (int k = 0; k <= 10; ++k) {  // the walker again, az 189.7, 2.8 m on
+    const double t = 6.0 + k / 15.0;
+    alarms += logic.update(placed(t, 2.4, 379.4f, 6.04 + 1.0 * (t - 6.0), -1.09), 0) ? 1 : 0;
+    alarms += logic.update(placed(t, 2.4, 344.8f, 3.56, 0.22), 1) ? 1 : 0;
+  }
+  EXPECT_EQ(alarms, 2);
+  EXPECT_EQ(logic.alarmsRaised(), 2u);
+}
+
 TEST(AlarmLogic, ClearBlobColumnsTakesTheWholeBlobAndNothingBeyondIt) {
   cv::Mat mask = cv::Mat::zeros(128, 720, CV_8UC1);
   mask(cv::Rect(100, 20, 80, 100)).setTo(255);  // a near walker, 80 columns wide

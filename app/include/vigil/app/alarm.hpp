@@ -209,8 +209,7 @@ class AlarmLogic {
   };
   std::optional<std::size_t> findNear(const Remembered& seen, Motion motion, const Follower& asking) const;
   bool followedByAnother(std::size_t object, const Follower& asking) const;
-  bool nearerToAnotherCandidate(const Remembered& object, const Remembered& seen,
-                                const Follower& asking) const;
+  bool nearerToAnotherCandidate(std::size_t object, const Remembered& seen, const Follower& asking) const;
   // "Just now" for another filter's sighting: two anomaly frames at 15 Hz.
   static constexpr std::int64_t kJustNowNs = 150'000'000;
   // Within this of a remembered object, a sighting is it, whatever the motion.
