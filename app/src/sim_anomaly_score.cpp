@@ -135,6 +135,23 @@ void SimAnomalyScorer::addFrame(double t_s, const drivers::sim::Pose2D& pose, co
   if (person_area > 0.0) {
     row.person_x = std::fmod(person_x0 + person_dx / person_area + w, static_cast<double>(w));
     row.person_y = person_y / person_area;
+    double detected_dx = 0.0, detected_y = 0.0;
+    int detected = 0;
+    for (int y = 0; y < mask.rows; ++y) {
+      const auto* m = mask.ptr<std::uint8_t>(y);
+      const auto* l = labels_.ptr<int>(y);
+      for (int x = 0; x < mask.cols; ++x) {
+        if (m[x] == 0 || l[x] == 0 || blob_object_[static_cast<std::size_t>(l[x])] != person) continue;
+        detected_dx += wrappedDx(x, person_x0);
+        detected_y += y;
+        ++detected;
+      }
+    }
+    if (detected > 0) {
+      row.person_detected_pixels = detected;
+      row.person_detected_x = std::fmod(person_x0 + detected_dx / detected + w, static_cast<double>(w));
+      row.person_detected_y = detected_y / detected;
+    }
   }
 
   std::optional<double> best_error;
@@ -230,14 +247,17 @@ std::optional<double> SimAnomalyScorer::lockSeconds(std::string_view kind) const
 void SimAnomalyScorer::writeFrameCsv(std::ostream& out) const {
   out << "t_s,confirmed,estimate_x,estimate_y,weight_share,window_pixels,mask_pixels,mask_on_truth,nearest_"
          "object,nearest_error_px,"
-         "person_pixels,person_x,person_y,person_error_px\n";
+         "person_pixels,person_x,person_y,person_error_px,person_detected_pixels,person_detected_x,person_"
+         "detected_"
+         "y\n";
   for (const FrameRow& r : rows_)
     out << r.t_s << ',' << (r.confirmed ? 1 : 0) << ',' << r.estimate_x << ',' << r.estimate_y << ','
         << r.weight_share << ',' << r.window_pixels << ',' << r.mask_pixels << ',' << r.mask_on_truth << ','
         << (r.nearest_object >= 0 ? objects_[static_cast<std::size_t>(r.nearest_object)].kind
                                   : std::string("-"))
         << ',' << r.nearest_error_px << ',' << r.person_pixels << ',' << r.person_x << ',' << r.person_y
-        << ',' << r.person_error_px << '\n';
+        << ',' << r.person_error_px << ',' << r.person_detected_pixels << ',' << r.person_detected_x << ','
+        << r.person_detected_y << '\n';
 }
 
 nlohmann::json SimAnomalyScorer::anomalyJson(std::string_view method) const {

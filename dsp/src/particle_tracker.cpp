@@ -74,6 +74,14 @@ ParticleTracker::ParticleTracker(cv::Size size, ParticleTrackerParams params)
   weight_.resize(n);
   cumulative_.resize(n);
   integral_.create(size.height + 1, size.width + 1, CV_32S);
+  // The flat top's grid, relative to the best particle: less than half the
+  // width either way (no cell wraps onto another), the whole height.
+  tie_reach_x_ = std::max((size.width - 1) / (2 * kTieGridStep), 0);
+  tie_reach_y_ = (size.height + kTieGridStep - 1) / kTieGridStep;
+  const auto cells =
+      static_cast<std::size_t>(2 * tie_reach_x_ + 1) * static_cast<std::size_t>(2 * tie_reach_y_ + 1);
+  tie_seen_.assign(cells, 0);
+  tie_queue_.resize(cells);
 
   // Quantiles at the bin centres, rescaled to unit variance (the table's own
   // variance is ~0.996 because it stops at 3.5 sigma).
@@ -138,52 +146,60 @@ void ParticleTracker::reset(std::uint64_t seed) {
   estimate_ = {};
 }
 
-// Of the particles weighing at least tie_share of the best weight within two
-// windows of `first`, the one nearest their mean (offsets across the azimuth
-// seam); again from that one until it stays (a mean-shift with a flat kernel:
-// it walks to the middle of the tied region, a near walker is up to 128 rows
-// tall and 100 columns wide at 720 x 128). Two windows: a blob beside it is
-// not pulled in unless it touches.
-constexpr int kMaxTieRounds = 8;
-
-std::size_t ParticleTracker::centreAmongTied(std::size_t first, std::uint32_t best_weight) const {
+// Ties (§7 names "the highest-weight particle"): an object larger than the
+// window fills every window inside it alike, so the likelihood has a flat top
+// and the heaviest particle is anywhere on it (20-30 px from a near walker's
+// centroid at 720 x 128, whose top spans up to 100 x 100 px). The flat top is
+// found on the mask itself, not among the particles: the cloud has no
+// velocity and covers a fast walker's lagging side more densely. From the
+// best particle's pixel, a flood fill on a grid of kTieGridStep px over the
+// 4-connected cells whose window sums at least tie_share x the best weight
+// (so a blob beside it joins only where a window across the gap is that
+// full); its centroid is the middle of the flat top (x across the seam).
+// Each cell's window sum is taken once. Returns false for a one-cell top
+// (an ordinary peak, the object no larger than the window's slack).
+bool ParticleTracker::centreOfFlatTop(int bx, int by, std::uint32_t best_weight, float& cx, float& cy) {
   const auto threshold = static_cast<std::uint32_t>(
       std::ceil(static_cast<double>(best_weight) * static_cast<double>(params_.tie_share)));
-  const auto reach = static_cast<float>(2 * params_.window);
-  std::size_t centre = first;
-  for (int round = 0; round < kMaxTieRounds; ++round) {
-    const std::size_t from = centre;
-    const float cx = x_[centre];
-    const float cy = y_[centre];
-    double sx = 0.0;
-    double sy = 0.0;
-    int count = 0;
-    for (std::size_t i = 0; i < x_.size(); ++i) {
-      if (weight_[i] < threshold) continue;
-      const float dx = seamOffsetX(x_[i] - cx);
-      const float dy = y_[i] - cy;
-      if (std::abs(dx) > reach || std::abs(dy) > reach) continue;
-      sx += dx;
-      sy += dy;
-      ++count;
-    }
-    if (count <= 1) return centre;
-    const auto mx = static_cast<float>(sx / count);
-    const auto my = static_cast<float>(sy / count);
-    float nearest = std::numeric_limits<float>::max();
-    for (std::size_t i = 0; i < x_.size(); ++i) {
-      if (weight_[i] < threshold) continue;
-      const float dx = seamOffsetX(x_[i] - cx) - mx;
-      const float dy = y_[i] - cy - my;
-      const float d2 = dx * dx + dy * dy;
-      if (d2 < nearest) {
-        nearest = d2;
-        centre = i;
-      }
-    }
-    if (centre == from) break;  // converged: the mean's nearest particle stays
+  const int w = size_.width;
+  const int h = size_.height;
+  if (++tie_stamp_ == 0) {  // wrapped: forget every earlier fill
+    std::fill(tie_seen_.begin(), tie_seen_.end(), std::uint16_t{0});
+    tie_stamp_ = 1;
   }
-  return centre;
+  const auto cell = [&](int gx, int gy) {
+    return static_cast<std::size_t>(gx + tie_reach_x_) * static_cast<std::size_t>(2 * tie_reach_y_ + 1) +
+           static_cast<std::size_t>(gy + tie_reach_y_);
+  };
+  std::size_t head = 0;
+  std::size_t tail = 0;
+  tie_queue_[tail++] = {0, 0};
+  tie_seen_[cell(0, 0)] = tie_stamp_;
+  long long sum_gx = 0;
+  long long sum_gy = 0;
+  while (head < tail) {
+    const auto [gx, gy] = tie_queue_[head++];
+    sum_gx += gx;
+    sum_gy += gy;
+    constexpr int kNeighbours[4][2] = {{1, 0}, {-1, 0}, {0, 1}, {0, -1}};
+    for (const auto& d : kNeighbours) {
+      const int nx = gx + d[0];
+      const int ny = gy + d[1];
+      const int y = by + ny * kTieGridStep;
+      if (std::abs(nx) > tie_reach_x_ || y < 0 || y >= h) continue;
+      std::uint16_t& seen = tie_seen_[cell(nx, ny)];
+      if (seen == tie_stamp_) continue;
+      seen = tie_stamp_;
+      const int x = ((bx + nx * kTieGridStep) % w + w) % w;
+      if (windowSum(x, y) >= threshold)
+        tie_queue_[tail++] = {static_cast<std::int16_t>(nx), static_cast<std::int16_t>(ny)};
+    }
+  }
+  if (tail <= 1) return false;
+  const auto n = static_cast<double>(tail);
+  cx = wrapX(static_cast<float>(bx) + static_cast<float>(kTieGridStep * static_cast<double>(sum_gx) / n));
+  cy = reflectY(static_cast<float>(by) + static_cast<float>(kTieGridStep * static_cast<double>(sum_gy) / n));
+  return true;
 }
 
 // Sum of mask values in the window centred on pixel (cx, cy); the window is
@@ -234,7 +250,13 @@ const TrackEstimate& ParticleTracker::step(const cv::Mat& mask) {
     }
   }
 
-  if (best_weight > 0) best = centreAmongTied(best, best_weight);
+  // Where the estimate's window lies: the middle of a flat top, else the
+  // best particle (then §7's mean of the particles around it).
+  float centre_x = x_[best];
+  float centre_y = y_[best];
+  const bool flat_top = best_weight > 0 && centreOfFlatTop(std::min(static_cast<int>(x_[best]), w - 1),
+                                                           std::min(static_cast<int>(y_[best]), h - 1),
+                                                           best_weight, centre_x, centre_y);
 
   // Roulette wheel (§5), one spin with roulette_count_ evenly spaced
   // pointers. With no weight at all every particle weighs the same.
@@ -269,10 +291,12 @@ const TrackEstimate& ParticleTracker::step(const cv::Mat& mask) {
   // Estimate (§5): mean of the particles in the window centred on the best
   // one, offsets taken across the azimuth seam. Taken on the resampled set
   // (before diffusion): its particles are drawn by weight, so the mean leans
-  // to where this frame's anomaly is, not where the last frame's was.
+  // to where this frame's anomaly is, not where the last frame's was. On a
+  // flat top the likelihood is the same all over it: the estimate is its
+  // middle (centreOfFlatTop), the particles' mean would be the cloud's.
   {
-    const float bx = x_[best];
-    const float by = y_[best];
+    const float bx = centre_x;
+    const float by = centre_y;
     const auto half = static_cast<float>(half_) + 0.5f;
     const auto offset = [&](float px, float py, float& dx, float& dy) {
       dx = seamOffsetX(px - bx);
@@ -300,8 +324,9 @@ const TrackEstimate& ParticleTracker::step(const cv::Mat& mask) {
     // The best particle is resampled unless it weighs nothing (empty mask,
     // fraction 0): then the window may be empty and the estimate is the best
     // particle itself.
-    estimate_.x_px = wrapX(bx + (count > 0 ? static_cast<float>(sx / count) : 0.0f));
-    estimate_.y_px = reflectY(by + (count > 0 ? static_cast<float>(sy / count) : 0.0f));
+    const bool mean = !flat_top && count > 0;
+    estimate_.x_px = wrapX(bx + (mean ? static_cast<float>(sx / count) : 0.0f));
+    estimate_.y_px = reflectY(by + (mean ? static_cast<float>(sy / count) : 0.0f));
     estimate_.particles_in_window = count;
     estimate_.weight_share =
         total > 0 ? static_cast<float>(static_cast<double>(in_weight) / static_cast<double>(total)) : 0.0f;

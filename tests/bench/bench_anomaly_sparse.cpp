@@ -148,9 +148,9 @@ void BM_ParticleStep(benchmark::State& state) {
   for (auto _ : state) benchmark::DoNotOptimize(tracker.step(mask).x_px);
 }
 
-// A near walker: 80 x 100 px, every window inside it full, so the heaviest
-// particle is found among ~50 x 75 px of tied ones (the default
-// ParticleTrackerParams::tie_share, the mean-shift steps to their middle).
+// A near walker: 80 x 100 px, every window inside it full, so the weights
+// tie over a flat top of ~60 x 80 px, flood-filled on a 2 px grid to find
+// its middle (ParticleTracker::centreOfFlatTop, the default tie_share).
 void BM_ParticleStepLargeBlob(benchmark::State& state) {
   cv::Mat mask = trackingMask();
   mask(cv::Rect(300, 14, 80, 100)).setTo(255);

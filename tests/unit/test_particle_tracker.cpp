@@ -107,17 +107,39 @@ TEST(ParticleTracker, BlobAtTheSeamFromTheFirstFrame) {
 TEST(ParticleTracker, ABlobLargerThanTheWindowIsEstimatedAtItsCentre) {
   // 70 x 70: every window inside it is full and the weights tie over a 45 x 45
   // region; the estimate must still sit in its middle, not wherever the first
-  // full window is (a near walker; tie_share). Still: 1.2-2.7 px measured at
-  // the default 0.9 (the first tied particle: anywhere in the region, ~15 px).
-  // Moving 2 px per frame: 7.9-8.6 px, the lag of a filter without velocity
-  // over a wide blob (printed).
+  // full window is (a near walker; centreOfFlatTop). Measured (printed) at
+  // the default tie_share 0.8: still 0.87-0.90 px, moving 2 px per frame
+  // 0.76-0.97 px, 10 px per frame (a near walker crossing) 0.84-0.90 px; with
+  // the tie broken among the particles instead (the cloud's middle, which
+  // lags) 1.2-2.7 / 7.9-8.6 px.
   for (const std::uint64_t seed : {1ULL, 2ULL, 3ULL}) {
     const TrackRun still = track(300.0f, 64.0f, 0.0f, 0.0f, 40, 70, seed);
-    EXPECT_LT(still.mean_error, 4.0) << "seed " << seed;
     const TrackRun moving = track(300.0f, 64.0f, 2.0f, 0.0f, 40, 70, seed);
-    std::printf("70x70 blob, seed %llu: still %.2f px, moving 2 px/frame %.2f px\n",
-                static_cast<unsigned long long>(seed), still.mean_error, moving.mean_error);
-    EXPECT_LT(moving.mean_error, 10.0) << "seed " << seed;
+    const TrackRun fast = track(300.0f, 64.0f, 10.0f, 0.0f, 40, 70, seed);
+    std::printf("70x70 blob, seed %llu: still %.2f px, moving 2 px/frame %.2f px, 10 px/frame %.2f px\n",
+                static_cast<unsigned long long>(seed), still.mean_error, moving.mean_error, fast.mean_error);
+    EXPECT_LT(still.mean_error, 2.0) << "seed " << seed;
+    EXPECT_LT(moving.mean_error, 2.5) << "seed " << seed;
+    EXPECT_LT(fast.mean_error, 3.0) << "seed " << seed;
+  }
+}
+
+TEST(ParticleTracker, TheFlatTopOfOneBlobDoesNotReachAcrossAGapToTheNext) {
+  // Two 60 x 60 blobs 20 px apart: a window across the gap is less than half
+  // full, so the tie stays on one blob and the estimate at its centre, not
+  // in the gap between them.
+  for (const std::uint64_t seed : {1ULL, 2ULL, 3ULL}) {
+    ParticleTracker tracker(cv::Size(kW, kH), {.seed = seed});
+    cv::Mat mask = cv::Mat::zeros(kH, kW, CV_8UC1);
+    mask(cv::Rect(200, 34, 60, 60)).setTo(255);
+    mask(cv::Rect(280, 34, 60, 60)).setTo(255);
+    for (int f = 0; f < 30; ++f) {
+      const TrackEstimate& e = tracker.step(mask);
+      if (f < 6) continue;
+      const double to_left = std::hypot(e.x_px - 229.5, e.y_px - 63.5);
+      const double to_right = std::hypot(e.x_px - 309.5, e.y_px - 63.5);
+      EXPECT_LT(std::min(to_left, to_right), 3.0) << "seed " << seed << " frame " << f << " at " << e.x_px;
+    }
   }
 }
 

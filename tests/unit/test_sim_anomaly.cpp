@@ -115,7 +115,7 @@ TEST_F(SimAnomaly, OfficeAlarmsOnlyOnTheScenarioObjects) {
   opt.out_dir = vigil::test::scratchDir("sim_anomaly_office");
   const SimSummary s = run(opt, "office");
   expectAlarmsOnlyOnObjects(s, opt.out_dir);
-  // Measured 6.2 px: the walker stays small (< 2000 px) in the office.
+  // Measured 5.1 px: the walker stays small (< 2000 px) in the office.
   EXPECT_LE(*s.tracking_error_px, 10.0);
 }
 
@@ -126,9 +126,11 @@ TEST_F(SimAnomaly, CorridorAlarmsOnlyOnTheScenarioObjects) {
   const SimSummary s = run(opt, "corridor");
   expectAlarmsOnlyOnObjects(s, opt.out_dir);
   EXPECT_EQ(s.suitcase_alarms, 1);
-  // The issue's 10 px: measured 6.7 px with the tie-break on the near
-  // walker, 12.0 px without it (docs/anomaly.md "Ties on a large object").
-  EXPECT_LE(*s.tracking_error_px, 10.0);
+  // The issue's 10 px: measured 1.5 px with the estimate at the middle of
+  // the near walker's flat top, 6.7 px with the tie broken among the
+  // particles, 12.0 px with the first tied one (docs/anomaly.md "The middle
+  // of the flat top").
+  EXPECT_LE(*s.tracking_error_px, 5.0);
 }
 
 TEST_F(SimAnomaly, LabAlarmsOnlyOnTheScenarioObjects) {
@@ -140,8 +142,8 @@ TEST_F(SimAnomaly, LabAlarmsOnlyOnTheScenarioObjects) {
   // The walker is in view nearly all the pass: the suitcase alarms through
   // the second target's filter (docs/anomaly.md "Two targets").
   EXPECT_EQ(s.suitcase_alarms, 1);
-  // Measured 9.9 px, the issue's 10 (docs/anomaly.md "Ties on a large object").
-  EXPECT_LE(*s.tracking_error_px, 11.0);
+  // Measured 5.2 px, the issue's 10 (docs/anomaly.md "The middle of the flat top").
+  EXPECT_LE(*s.tracking_error_px, 10.0);
 }
 
 void expectNoAlarms(const char* name, std::uint64_t seed) {

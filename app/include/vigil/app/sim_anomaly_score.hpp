@@ -77,6 +77,10 @@ class SimAnomalyScorer {
     double nearest_error_px = -1.0;
     int person_pixels = 0;  // truth pixels attributed to the person
     double person_x = -1.0, person_y = -1.0;
+    // The mask's pixels on the person and their centroid (-1 without any):
+    // what a tracker could at best estimate from this frame's detection.
+    int person_detected_pixels = 0;
+    double person_detected_x = -1.0, person_detected_y = -1.0;
     double person_error_px = -1.0;  // -1 where not counted
   };
   const std::vector<FrameRow>& frameRows() const { return rows_; }

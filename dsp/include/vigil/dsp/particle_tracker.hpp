@@ -28,18 +28,17 @@ struct ParticleTrackerParams {
   float sigma_x_px = 6.0f;
   float sigma_y_px = 3.0f;
   // Ties for the heaviest particle (§7 names "the highest-weight particle"):
-  // particles weighing at least this share of the best weight count as tied,
-  // and of those within two windows of the first one found the one nearest
-  // their mean is taken (mean-shift steps until it stays). An object larger than
-  // the window fills every window inside it alike; the first tied particle
-  // is anywhere on it, and the estimate with it (20-30 px from a near
-  // walker's centroid at 720 x 128). 1 = exact ties only. Person error in
-  // vigil sim, seeds 1-3, lab / corridor / office (docs/anomaly.md): 1.0
-  // 11.2 / 8.7 / 6.7 px, 0.9 10.2 / 6.6 / 6.4, 0.8 10.0 / 6.8 / 6.3,
-  // 0.7 10.1 / 7.1 / 6.4, 0.5 9.7 / 7.6 / 6.8. Lower shares take in the
-  // lagging edge of the cloud (a moving blob in test_particle_tracker: 20 px
-  // at 3 px/frame 4.5-4.7 px at 0.5), so 0.9.
-  float tie_share = 0.9f;
+  // an object larger than the window fills every window inside it alike,
+  // and the heaviest particle is anywhere on it (20-30 px from a near
+  // walker's centroid at 720 x 128). The windows summing at least this share
+  // of the best weight, connected to the best particle's, are the flat top;
+  // the estimate is its middle (centreOfFlatTop). Person error in vigil sim,
+  // seeds 1-3, lab / corridor / office (docs/anomaly.md "The middle of the
+  // flat top"): 1.0 11.0-11.8 / 6.3-6.9 / 7.1-7.7 px, 0.9 7.1-7.5 / 1.9-2.0 /
+  // 5.5-6.3, 0.8 5.2-5.4 / 1.3-1.5 / 4.5-5.1, 0.7 4.5 / 1.2-1.4 / 4.3-4.7,
+  // 0.6 4.0-4.2 / 1.1-1.4 / 4.5 with the walker alarming twice in the lab.
+  // 0.8: both neighbours alarm right.
+  float tie_share = 0.8f;
   std::uint64_t seed = 1;  // same seed and masks: same particles and estimates
 };
 
@@ -88,7 +87,8 @@ class ParticleTracker {
   float wrapX(float x) const;
   float seamOffsetX(float dx) const;
   float reflectY(float y) const;
-  std::size_t centreAmongTied(std::size_t first, std::uint32_t best_weight) const;
+  bool centreOfFlatTop(int bx, int by, std::uint32_t best_weight, float& cx, float& cy);
+  static constexpr int kTieGridStep = 2;  // px between the flat top's cells
 
   cv::Size size_;
   ParticleTrackerParams params_;
@@ -100,6 +100,14 @@ class ParticleTracker {
   std::vector<std::uint64_t> cumulative_;  // prefix sums of weight_
   std::vector<float> gauss_;               // inverse normal CDF table
   cv::Mat integral_;                       // CV_32S, (H + 1) x (W + 1)
+  // The flat top's flood fill (centreOfFlatTop): cells relative to the best
+  // particle, |gx| <= tie_reach_x_, |gy| <= tie_reach_y_; seen when the stamp
+  // matches this fill's.
+  int tie_reach_x_ = 0;
+  int tie_reach_y_ = 0;
+  std::vector<std::uint16_t> tie_seen_;
+  std::uint16_t tie_stamp_ = 0;
+  std::vector<std::array<std::int16_t, 2>> tie_queue_;
   TrackEstimate estimate_;
 };
 
