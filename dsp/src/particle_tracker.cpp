@@ -233,7 +233,7 @@ const TrackEstimate& ParticleTracker::step(const cv::Mat& mask) {
   cv::integral(mask, integral_, CV_32S);
 
   // Weights (§5: "on" pixels in the window), their prefix sums and the
-  // heaviest particle (on ties the central one: centreAmongTied).
+  // heaviest particle (on ties the first; centreOfFlatTop finds the middle).
   std::uint64_t total = 0;
   std::size_t best = 0;
   std::uint32_t best_weight = 0;
