@@ -211,6 +211,8 @@ bool AlarmLogic::nearerToAnotherCandidate(std::size_t index, const Remembered& s
   const double here = std::hypot(seen.x_m - object.x_m, seen.y_m - object.y_m);
   // A candidate on the very spot of another remembered object is that one
   // (the suitcase the walker left behind, lab seed 2): it claims nothing else.
+  // Nor does one on this sighting's spot: both filters on one blob (corridor
+  // seed 6, the walker alarmed twice).
   const auto onAnother = [&](const Remembered& other) {
     for (std::size_t j = 0; j < count_; ++j)
       if (j != index && objects_[j].has_position &&
@@ -222,6 +224,7 @@ bool AlarmLogic::nearerToAnotherCandidate(std::size_t index, const Remembered& s
     if (&f == &asking || !f.candidate.active) continue;
     const Remembered& other = f.candidate.last;
     if (!other.has_position || seen.stamp_ns - other.stamp_ns > kJustNowNs) continue;
+    if (std::hypot(other.x_m - seen.x_m, other.y_m - seen.y_m) <= kSameSpotM) continue;
     if (std::hypot(other.x_m - object.x_m, other.y_m - object.y_m) < here && !onAnother(other)) return true;
   }
   return false;

@@ -374,6 +374,29 @@ TEST(AlarmLogic, ASightingOnARememberedSpotIsThatObjectWhateverIsFollowedBesideI
   EXPECT_EQ(logic.alarmsRaised(), 2u);
 }
 
+TEST(AlarmLogic, TwoFiltersTakingUpOneBlobDoNotHideItsMemoryFromEachOther) {
+  // Corridor seed 6: both filters took the walker up again 2 m from where it
+  // was last seen, 1.8 s before; each one's candidate, on the same blob, was a hair nearer
+  // to the walker's memory than the other's sighting, so neither was the
+  // walker and it alarmed twice.
+  AlarmLogic logic({}, kSpec, "robust");
+  logic.update(seen(0.0, 0.0, 0.0f, false), 0);
+  logic.update(seen(0.0, 0.0, 0.0f, false), 1);
+  int alarms = 0;
+  for (double t = 0.0; t <= 1.0; t += 1.0 / 15.0)  // the walker, crossing at 1.1 m/s
+    alarms += logic.update(placed(1.0 + t, 2.0, 700.0f, 6.1 + 1.1 * t, -0.13), 0) ? 1 : 0;
+  logic.update(seen(2.1, 2.0, 700.0f, false), 0);
+  EXPECT_EQ(alarms, 1);
+  for (int k = 0; k <= 12; ++k) {  // found again by both, 2 m on
+    const double t = 2.6 + k / 15.0;
+    const double x = 9.24 + 0.005 * k;
+    alarms += logic.update(placed(t, 2.5, 705.0f, x, -0.08), 0) ? 1 : 0;
+    if (k >= 1) alarms += logic.update(placed(t, 2.5, 705.6f, x - 0.02, -0.06), 1) ? 1 : 0;
+  }
+  EXPECT_EQ(alarms, 1);
+  EXPECT_EQ(logic.alarmsRaised(), 1u);
+}
+
 TEST(AlarmLogic, ClearBlobColumnsTakesTheWholeBlobAndNothingBeyondIt) {
   cv::Mat mask = cv::Mat::zeros(128, 720, CV_8UC1);
   mask(cv::Rect(100, 20, 80, 100)).setTo(255);  // a near walker, 80 columns wide
