@@ -162,18 +162,9 @@ std::optional<std::size_t> AlarmLogic::findNear(const Remembered& seen, Motion m
   // second filter taking up the suitcase as the first follows the walker
   // past it, within max_step_deg, was the walker by the rule below and
   // moved the walker's memory onto the suitcase (corridor seed 2).
+  if (const auto here = onTheSpotOf(seen)) return here;
   std::optional<std::size_t> best;
   double best_slack = 0.0;
-  for (std::size_t i = 0; i < count_; ++i) {
-    const Remembered& o = objects_[i];
-    if (!o.has_position) continue;
-    const double apart = std::hypot(seen.x_m - o.x_m, seen.y_m - o.y_m);
-    if (apart <= kSameSpotM && (!best || best_slack < kSameSpotM - apart)) {
-      best_slack = kSameSpotM - apart;
-      best = i;
-    }
-  }
-  if (best) return best;
   for (std::size_t i = 0; i < count_; ++i) {
     const Remembered& o = objects_[i];
     if (!o.has_position) continue;
@@ -213,21 +204,31 @@ bool AlarmLogic::nearerToAnotherCandidate(std::size_t index, const Remembered& s
   // (the suitcase the walker left behind, lab seed 2): it claims nothing else.
   // Nor does one on this sighting's spot: both filters on one blob (corridor
   // seed 6, the walker alarmed twice).
-  const auto onAnother = [&](const Remembered& other) {
-    for (std::size_t j = 0; j < count_; ++j)
-      if (j != index && objects_[j].has_position &&
-          std::hypot(other.x_m - objects_[j].x_m, other.y_m - objects_[j].y_m) <= kSameSpotM)
-        return true;
-    return false;
-  };
   for (const Follower& f : followers_) {
     if (&f == &asking || !f.candidate.active) continue;
     const Remembered& other = f.candidate.last;
     if (!other.has_position || seen.stamp_ns - other.stamp_ns > kJustNowNs) continue;
     if (std::hypot(other.x_m - seen.x_m, other.y_m - seen.y_m) <= kSameSpotM) continue;
-    if (std::hypot(other.x_m - object.x_m, other.y_m - object.y_m) < here && !onAnother(other)) return true;
+    if (std::hypot(other.x_m - object.x_m, other.y_m - object.y_m) < here && !onTheSpotOf(other, index))
+      return true;
   }
   return false;
+}
+
+std::optional<std::size_t> AlarmLogic::onTheSpotOf(const Remembered& p,
+                                                   std::optional<std::size_t> except) const {
+  std::optional<std::size_t> nearest;
+  double nearest_m = 0.0;
+  for (std::size_t i = 0; i < count_; ++i) {
+    const Remembered& o = objects_[i];
+    if (i == except || !o.has_position) continue;
+    const double apart = std::hypot(p.x_m - o.x_m, p.y_m - o.y_m);
+    if (apart <= kSameSpotM && (!nearest || apart < nearest_m)) {
+      nearest_m = apart;
+      nearest = i;
+    }
+  }
+  return nearest;
 }
 
 bool AlarmLogic::followedByAnother(std::size_t object, const Follower& asking) const {

@@ -245,11 +245,10 @@ std::optional<double> SimAnomalyScorer::lockSeconds(std::string_view kind) const
 }
 
 void SimAnomalyScorer::writeFrameCsv(std::ostream& out) const {
-  out << "t_s,confirmed,estimate_x,estimate_y,weight_share,window_pixels,mask_pixels,mask_on_truth,nearest_"
-         "object,nearest_error_px,"
-         "person_pixels,person_x,person_y,person_error_px,person_detected_pixels,person_detected_x,person_"
-         "detected_"
-         "y\n";
+  out << "t_s,confirmed,estimate_x,estimate_y,weight_share,window_pixels,mask_pixels,mask_on_truth,"
+         "nearest_object,nearest_error_px,"
+         "person_pixels,person_x,person_y,person_error_px,"
+         "person_detected_pixels,person_detected_x,person_detected_y\n";
   for (const FrameRow& r : rows_)
     out << r.t_s << ',' << (r.confirmed ? 1 : 0) << ',' << r.estimate_x << ',' << r.estimate_y << ','
         << r.weight_share << ',' << r.window_pixels << ',' << r.mask_pixels << ',' << r.mask_on_truth << ','

@@ -210,6 +210,9 @@ class AlarmLogic {
   std::optional<std::size_t> findNear(const Remembered& seen, Motion motion, const Follower& asking) const;
   bool followedByAnother(std::size_t object, const Follower& asking) const;
   bool nearerToAnotherCandidate(std::size_t object, const Remembered& seen, const Follower& asking) const;
+  // The remembered object (other than `except`) nearest to p within
+  // kSameSpotM, if any: p is on its very spot.
+  std::optional<std::size_t> onTheSpotOf(const Remembered& p, std::optional<std::size_t> except = {}) const;
   // "Just now" for another filter's sighting: two anomaly frames at 15 Hz.
   static constexpr std::int64_t kJustNowNs = 150'000'000;
   // Within this of a remembered object, a sighting is it, whatever the motion.
