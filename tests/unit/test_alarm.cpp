@@ -212,6 +212,27 @@ TEST(AlarmLogic, AStillObjectWhoseFootJumpsAlongTheLineOfSightIsStill) {
   EXPECT_EQ(alarms, 1);
 }
 
+TEST(AlarmLogic, AFarStillObjectWhoseFootJumpsARowBandIsNotAWalker) {
+  // Lab seed 4: the suitcase 5 m to the side; over its half second as a
+  // candidate its blob's lowest row rose, so its foot went from 4.87 m to
+  // 6.30 m away along the line of sight (29 %). With a range error of 20 %
+  // that was a walker; seen still on its spot 4 s later it was a second alarm.
+  AlarmLogic logic({}, kSpec, "robust");
+  logic.update(seen(0.0, 0.0, 0.0f, false));
+  int alarms = 0;
+  for (double t = 0.0; t <= 0.6; t += 1.0 / 15.0) {
+    const double range = t < 0.3 ? 4.87 : 6.30;
+    alarms += logic.update(placed(20.0 + t, 5.0 + 0.25 * t, 180.0f, 5.0, range, range)) ? 1 : 0;
+  }
+  EXPECT_EQ(alarms, 1);
+  logic.update(seen(20.8, 5.2, 180.0f, false));
+  // From 1 m further on, its foot where it stands: the same suitcase.
+  for (double t = 0.0; t <= 1.0; t += 1.0 / 15.0)
+    alarms += logic.update(placed(24.0 + t, 6.0 + 0.25 * t, 200.0f, 5.0, 5.0, 5.1)) ? 1 : 0;
+  EXPECT_EQ(alarms, 1);
+  EXPECT_EQ(logic.alarmsRaised(), 1u);
+}
+
 TEST(AlarmLogic, AWalkerComingStraightAtTheRobotIsAWalker) {
   AlarmLogic logic({}, kSpec, "robust");
   logic.update(seen(0.0, 0.0, 0.0f, false));

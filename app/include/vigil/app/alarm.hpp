@@ -70,7 +70,14 @@ struct AlarmParams {
   double camera_height_m = 1.30;  // mirror above the floor (paper §2: 130 cm)
   double max_range_m = 12.0;      // a foot nearer the horizon than this is placed here
   double same_place_m = 1.0;
-  double range_error_fraction = 0.2;  // one panorama row is ~3 % of range at 5 m
+  // One panorama row is ~3 % of the range at 5 m, but the blob's lowest row
+  // jumps by several as its segmentation changes: lab seed 4's suitcase, 5 m
+  // to the side, from 4.87 m to 6.30 m (29 %) within its half second as a
+  // candidate, so 0.2 judged it a walker and it alarmed again when seen
+  // still. Measured with 0.3: the other 17 patrols of seeds 1-6 alarm as
+  // with 0.2; of the 30 anomaly-free ones (seeds 1-10, each world) only lab
+  // seed 5 alarms, on a bookshelf's foot, as with 0.2.
+  double range_error_fraction = 0.3;
   double walking_speed_mps = 1.5;
   // A candidate whose foot moved faster than this on average is a walker:
   // the person walks at ~1.1 m/s, a still object's foot wanders by the range
