@@ -94,12 +94,17 @@ void AlarmLogic::newPass() {
   pass_start_m_.reset();
 }
 
-AlarmLogic::Remembered AlarmLogic::sighting(const TrackObservation& obs, double azimuth_deg) {
+AlarmLogic::Remembered AlarmLogic::sighting(const TrackObservation& obs, double azimuth_deg) const {
   Remembered r;
   r.route_m = obs.route_distance_m;
   r.azimuth_deg = azimuth_deg;
   r.stamp_ns = obs.stamp_ns;
   r.has_position = obs.has_position;
+  // A foot at or above the horizon, or beyond max_range_m, places nothing on
+  // the floor (a walker's legs behind a desk: lab seed 3, a sighting 12 m out
+  // moved the walker's memory 6 m from where it was found next, and it
+  // alarmed again): somewhere along its bearing.
+  r.grounded = obs.range_m < params_.max_range_m;
   r.x_m = obs.x_m;
   r.y_m = obs.y_m;
   r.range_m = obs.range_m;
@@ -114,6 +119,7 @@ double AlarmLogic::footSpeedMps(const TrackStart& from, const Remembered& seen) 
 }
 
 AlarmLogic::Motion AlarmLogic::motionOf(const TrackStart& from, const Remembered& seen) const {
+  if (seen.has_position && !seen.grounded) return Motion::kUnsure;  // no foot: no telling
   if (footSpeedMps(from, seen) <= params_.moving_speed_mps) return Motion::kStill;
   if (apparentSpeedMps(from, seen) > params_.moving_speed_mps) return Motion::kWalking;
   return Motion::kUnsure;  // it moved no more than the range error explains
@@ -154,15 +160,13 @@ std::optional<std::size_t> AlarmLogic::findNearByBearing(double route_m, double 
 std::optional<std::size_t> AlarmLogic::findNear(const Remembered& seen, Motion motion,
                                                 const Follower& asking) const {
   if (!seen.has_position) return findNearByBearing(seen.route_m, seen.azimuth_deg, seen.stamp_ns);
-  // A walker that has just stopped is still the walker for a moment.
-  constexpr double kWalkerStopsS = 2.0;
   // On the very spot of a remembered object, it is that one, whatever
   // either was judged (a filter that slid onto a still blob makes it look
   // like walking for its first half second) and whoever follows what: the
   // second filter taking up the suitcase as the first follows the walker
   // past it, within max_step_deg, was the walker by the rule below and
   // moved the walker's memory onto the suitcase (corridor seed 2).
-  if (const auto here = onTheSpotOf(seen)) return here;
+  if (const auto here = seen.grounded ? onTheSpotOf(seen) : std::nullopt) return here;
   std::optional<std::size_t> best;
   double best_slack = 0.0;
   for (std::size_t i = 0; i < count_; ++i) {
@@ -175,42 +179,101 @@ std::optional<std::size_t> AlarmLogic::findNear(const Remembered& seen, Motion m
       if (std::abs(azimuthDifferenceDeg(o.azimuth_deg, seen.azimuth_deg)) <= params_.max_step_deg) return i;
       continue;
     }
-    // Another filter's candidate just now nearer to it: that one is it.
-    if (nearerToAnotherCandidate(i, seen, asking)) continue;
-    const double gap_s = std::max(0.0, static_cast<double>(seen.stamp_ns - o.stamp_ns) / 1e9);
-    const double apart = std::hypot(seen.x_m - o.x_m, seen.y_m - o.y_m);
-    double allowed = params_.same_place_m + params_.range_error_fraction * std::max(seen.range_m, o.range_m);
-    const bool one_walks = o.motion == Motion::kWalking || motion == Motion::kWalking;
-    const bool one_still = o.motion == Motion::kStill || motion == Motion::kStill;
-    if (!one_still || (o.motion == Motion::kWalking && gap_s <= kWalkerStopsS)) {
-      allowed += params_.walking_speed_mps * gap_s;  // it may have walked there
-    } else if (one_walks) {
-      continue;  // a walker is not the suitcase it walks past, nor the other way round
-    }
-    const double slack = allowed - apart;
-    if (slack >= 0.0 && (!best || slack > best_slack)) {
-      best_slack = slack;
+    const std::optional<double> slack = slackTo(o, seen, motion);
+    if (!slack) continue;
+    // A sighting that does not walk may be a walker who stopped, unless
+    // another filter's candidate just now fits the walker better: that one
+    // is it (lab seed 3: the suitcase beside the walker). A walking
+    // sighting is not held back by it (lab seed 1, with seeds where the
+    // references agree: the suitcase's candidate, its foot jumping, hid the
+    // walker's memory from the walker, who alarmed again).
+    if (motion != Motion::kWalking && o.motion == Motion::kWalking &&
+        claimedByAnotherCandidate(i, seen, *slack, asking))
+      continue;
+    if (!best || *slack > best_slack) {
+      best_slack = *slack;
       best = i;
     }
   }
   return best;
 }
 
-bool AlarmLogic::nearerToAnotherCandidate(std::size_t index, const Remembered& seen,
-                                          const Follower& asking) const {
+AlarmLogic::Remembered AlarmLogic::withHeldRange(const Remembered& before, Remembered seen) const {
+  if (!seen.has_position || !before.has_position) return seen;
+  const double dt_s = std::max(0.0, static_cast<double>(seen.stamp_ns - before.stamp_ns) / 1e9);
+  const double farthest =
+      before.range_m * (1.0 + params_.range_error_fraction) + params_.walking_speed_mps * dt_s;
+  if (seen.range_m <= farthest) return seen;
+  // From the robot where it is now, along the new bearing, at the range the
+  // object had.
+  const double robot_x = seen.x_m - seen.range_m * std::cos(seen.bearing_rad);
+  const double robot_y = seen.y_m - seen.range_m * std::sin(seen.bearing_rad);
+  seen.range_m = before.range_m;
+  seen.x_m = robot_x + seen.range_m * std::cos(seen.bearing_rad);
+  seen.y_m = robot_y + seen.range_m * std::sin(seen.bearing_rad);
+  return seen;
+}
+
+void AlarmLogic::seenInPlace(Remembered& o, const Remembered& seen) {
+  o.azimuth_deg = seen.azimuth_deg;
+  o.route_m = seen.route_m;
+  o.stamp_ns = seen.stamp_ns;
+}
+
+double AlarmLogic::fromBearing(const Remembered& o, const Remembered& seen) {
+  // The ray from the robot along the sighting's bearing; its nearest point to o.
+  const double ux = std::cos(seen.bearing_rad);
+  const double uy = std::sin(seen.bearing_rad);
+  const double robot_x = seen.x_m - seen.range_m * ux;
+  const double robot_y = seen.y_m - seen.range_m * uy;
+  const double along = std::max(0.0, (o.x_m - robot_x) * ux + (o.y_m - robot_y) * uy);
+  return std::hypot(o.x_m - (robot_x + along * ux), o.y_m - (robot_y + along * uy));
+}
+
+bool AlarmLogic::jumped(const Remembered& before, const Remembered& seen) const {
+  if (!seen.has_position || !before.has_position || !seen.grounded) return false;
+  const double dt_s = std::max(0.0, static_cast<double>(seen.stamp_ns - before.stamp_ns) / 1e9);
+  const double step = params_.range_error_fraction * std::max(seen.range_m, before.range_m) +
+                      params_.walking_speed_mps * dt_s + kSameSpotM;
+  return std::hypot(seen.x_m - before.x_m, seen.y_m - before.y_m) > step;
+}
+
+std::optional<double> AlarmLogic::slackTo(const Remembered& o, const Remembered& seen, Motion motion) const {
+  // A walker that has just stopped is still the walker for a moment.
+  constexpr double kWalkerStopsS = 2.0;
+  const double gap_s = std::max(0.0, static_cast<double>(seen.stamp_ns - o.stamp_ns) / 1e9);
+  const double apart = !seen.grounded ? fromBearing(o, seen)
+                       : !o.grounded  ? fromBearing(seen, o)
+                                      : std::hypot(seen.x_m - o.x_m, seen.y_m - o.y_m);
+  double allowed = params_.same_place_m + params_.range_error_fraction * std::max(seen.range_m, o.range_m);
+  const bool one_walks = o.motion == Motion::kWalking || motion == Motion::kWalking;
+  const bool one_still = o.motion == Motion::kStill || motion == Motion::kStill;
+  if (!one_still || (o.motion == Motion::kWalking && gap_s <= kWalkerStopsS)) {
+    allowed += params_.walking_speed_mps * gap_s;  // it may have walked there
+  } else if (one_walks) {
+    return std::nullopt;  // a walker is not the suitcase it walks past, nor the other way round
+  }
+  if (apart > allowed) return std::nullopt;
+  return allowed - apart;
+}
+
+bool AlarmLogic::claimedByAnotherCandidate(std::size_t index, const Remembered& seen, double slack,
+                                           const Follower& asking) const {
   const Remembered& object = objects_[index];
-  const double here = std::hypot(seen.x_m - object.x_m, seen.y_m - object.y_m);
   // A candidate on the very spot of another remembered object is that one
   // (the suitcase the walker left behind, lab seed 2): it claims nothing else.
   // Nor does one on this sighting's spot: both filters on one blob (corridor
-  // seed 6, the walker alarmed twice).
+  // seed 6, the walker alarmed twice). Otherwise it claims the object when it
+  // fits it better by the same rule as this sighting, with its own motion so
+  // far.
   for (const Follower& f : followers_) {
     if (&f == &asking || !f.candidate.active) continue;
     const Remembered& other = f.candidate.last;
     if (!other.has_position || seen.stamp_ns - other.stamp_ns > kJustNowNs) continue;
     if (std::hypot(other.x_m - seen.x_m, other.y_m - seen.y_m) <= kSameSpotM) continue;
-    if (std::hypot(other.x_m - object.x_m, other.y_m - object.y_m) < here && !onTheSpotOf(other, index))
-      return true;
+    if (onTheSpotOf(other, index)) continue;
+    const std::optional<double> other_slack = slackTo(object, other, motionOf(f.candidate.first, other));
+    if (other_slack && *other_slack > slack) return true;
   }
   return false;
 }
@@ -282,13 +345,18 @@ std::optional<AlarmEvent> AlarmLogic::update(const TrackObservation& obs, int ta
   const Remembered seen = sighting(obs, azimuth);
   if (f.following) {
     Remembered& o = objects_[*f.following];
-    if (std::abs(azimuthDifferenceDeg(azimuth, o.azimuth_deg)) <= params_.max_step_deg) {
+    const Remembered held = withHeldRange(o, seen);
+    if (std::abs(azimuthDifferenceDeg(azimuth, o.azimuth_deg)) <= params_.max_step_deg && !jumped(o, held)) {
       // The same object, followed. Followed longer, it shows better whether
       // it walks: a walker that came straight at the robot (its motion all
       // along the line of sight, within the range error) is known now.
+      if (!held.grounded && o.has_position) {
+        seenInPlace(o, held);
+        return std::nullopt;
+      }
       const Motion motion =
-          motionOf(f.following_since, seen) == Motion::kWalking ? Motion::kWalking : o.motion;
-      o = seen;
+          motionOf(f.following_since, held) == Motion::kWalking ? Motion::kWalking : o.motion;
+      o = held;
       o.motion = motion;
       return std::nullopt;
     }
@@ -316,6 +384,10 @@ std::optional<AlarmEvent> AlarmLogic::update(const TrackObservation& obs, int ta
   if (auto near = findNear(seen, motion, f)) {
     f.following = near;
     Remembered& o = objects_[*near];
+    if (!seen.grounded && o.has_position) {
+      seenInPlace(o, seen);
+      return std::nullopt;
+    }
     // Walking once is a walker; else a still sighting settles an unsure one.
     const Motion was = o.motion;
     o = seen;

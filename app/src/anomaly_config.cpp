@@ -69,7 +69,9 @@ void readRobust(Reader& rd, const toml::table& t, dsp::RobustAnomalyParams& p) {
                              "grow_into_bottom_rows", "colour_seed_threshold",
                              "chroma_neighbourhood",  "azimuth_wrap",
                              "wrap_columns",          "texture_threshold",
-                             "texture_offset",        "texture_floor"});
+                             "texture_offset",        "texture_floor",
+                             "agreement_threshold",   "agreement_dilate",
+                             "agreed_seed_threshold", "agreed_min_seed_pixels"});
   p.max_disparity = rd.integer(t, "robust", "max_disparity", 0, p.max_disparity);
   p.normalise.window = rd.integer(t, "robust", "normalise_window", 1, p.normalise.window);
   p.normalise.sigma_floor = toFloat(rd.number(t, "robust", "normalise_sigma_floor", p.normalise.sigma_floor));
@@ -102,6 +104,10 @@ void readRobust(Reader& rd, const toml::table& t, dsp::RobustAnomalyParams& p) {
   p.texture_threshold = rd.number(t, "robust", "texture_threshold", p.texture_threshold);
   p.texture_offset = rd.number(t, "robust", "texture_offset", p.texture_offset);
   p.texture_floor = rd.number(t, "robust", "texture_floor", p.texture_floor);
+  p.agreement_threshold = rd.number(t, "robust", "agreement_threshold", p.agreement_threshold);
+  p.agreement_dilate = rd.integer(t, "robust", "agreement_dilate", 1, p.agreement_dilate);
+  p.agreed_seed_threshold = rd.number(t, "robust", "agreed_seed_threshold", p.agreed_seed_threshold);
+  p.agreed_min_seed_pixels = rd.integer(t, "robust", "agreed_min_seed_pixels", 1, p.agreed_min_seed_pixels);
 }
 
 void readTracker(Reader& rd, const toml::table& t, dsp::ParticleTrackerParams& p, int& targets) {

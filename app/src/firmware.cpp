@@ -643,6 +643,7 @@ void Firmware::anomaly(std::int64_t now_ns) {
       targets_[k].gate.reset();
     }
     alarm_logic_->newPass();
+    disagreement_matched_ = disagreement_other_ = -1;
     in.full.store(false, std::memory_order_release);  // a frame from the last pass
     return;
   }
@@ -672,17 +673,29 @@ void Firmware::anomaly(std::int64_t now_ns) {
   // rolled by its own relative orientation.
   const double heading_here = route_->headingAt(nav.distance_m);
   const int w = anomaly_spec_.width;
-  dsp::rollColumns(
-      colour_refs_[static_cast<std::size_t>(matched)],
-      dsp::liveShiftColumns(nav.theta_delta_rad + heading_here - route_->referenceHeading(matched), w),
-      anomaly_ref_);
+  const int matched_shift =
+      dsp::liveShiftColumns(nav.theta_delta_rad + heading_here - route_->referenceHeading(matched), w);
+  const cv::Mat& matched_ref = colour_refs_[static_cast<std::size_t>(matched)];
+  dsp::rollColumns(matched_ref, matched_shift, anomaly_ref_);
   other_is_matched_ = other == matched;
   if (other != matched) {
-    dsp::rollColumns(
-        colour_refs_[static_cast<std::size_t>(other)],
-        dsp::liveShiftColumns(nav.theta_delta_rad + heading_here - route_->referenceHeading(other), w),
-        anomaly_ref_other_);
-    detector_->detectBracketed(anomaly_live_, anomaly_ref_, anomaly_ref_other_, anomaly_mask_);
+    const cv::Mat& other_ref = colour_refs_[static_cast<std::size_t>(other)];
+    const int other_shift =
+        dsp::liveShiftColumns(nav.theta_delta_rad + heading_here - route_->referenceHeading(other), w);
+    dsp::rollColumns(other_ref, other_shift, anomaly_ref_other_);
+    if (matched != disagreement_matched_ || other != disagreement_other_) {
+      // A new pair (every 35 cm or so): one more of the method's passes,
+      // the two references against each other, aligned as they are now.
+      dsp::rollColumns(other_ref, other_shift - matched_shift, other_in_matched_azimuth_);
+      detector_->referenceDisagreement(matched_ref, other_in_matched_azimuth_, pair_disagreement_);
+      disagreement_matched_ = matched;
+      disagreement_other_ = other;
+    }
+    if (!pair_disagreement_.empty())
+      dsp::rollColumns(pair_disagreement_, matched_shift, anomaly_disagreement_);
+    detector_->detectBracketedGiven(anomaly_live_, anomaly_ref_, anomaly_ref_other_,
+                                    pair_disagreement_.empty() ? cv::Mat() : anomaly_disagreement_,
+                                    anomaly_mask_);
   } else {
     detector_->detect(anomaly_live_, anomaly_ref_, anomaly_mask_);
   }

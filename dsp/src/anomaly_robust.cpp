@@ -579,6 +579,18 @@ Expected<RobustStereoDetector> RobustStereoDetector::create(const RobustAnomalyP
                      std::to_string(params.grow_threshold));
   if (params.min_seed_pixels < 1)
     return makeError("minimum seed pixels must be >= 1, got " + std::to_string(params.min_seed_pixels));
+  if (!(params.agreement_threshold >= 0.0 && params.agreement_threshold <= 100.0))
+    return makeError("agreement threshold must be in [0, 100] (0 = off), got " +
+                     std::to_string(params.agreement_threshold));
+  if (params.agreement_dilate < 1 || params.agreement_dilate > 127 || params.agreement_dilate % 2 == 0)
+    return makeError("agreement dilation must be odd, 1..127, got " +
+                     std::to_string(params.agreement_dilate));
+  if (!(params.agreed_seed_threshold >= params.grow_threshold && params.agreed_seed_threshold <= 100.0))
+    return makeError("agreed seed threshold must be in [grow threshold, 100], got " +
+                     std::to_string(params.agreed_seed_threshold));
+  if (params.agreed_min_seed_pixels < 1)
+    return makeError("agreed minimum seed pixels must be >= 1, got " +
+                     std::to_string(params.agreed_min_seed_pixels));
   if (!(params.texture_threshold >= 0.0 && params.texture_threshold <= 10.0))
     return makeError("texture threshold must be in [0, 10] (0 = off), got " +
                      std::to_string(params.texture_threshold));
@@ -863,7 +875,7 @@ void RobustStereoDetector::changeAgainst(const cv::Mat& live, const cv::Mat& ref
   }
 }
 
-void RobustStereoDetector::clean(const cv::Mat& combined, cv::Mat& mask) {
+void RobustStereoDetector::clean(const cv::Mat& combined, const cv::Mat& disagreement, cv::Mat& mask) {
   mask.create(change_.size(), CV_8UC1);
   const int seed_rows = std::max(0, change_.rows - params_.ignore_bottom_rows);  // rows that may seed
   if (!hysteresis() || !params_.grow_into_bottom_rows)
@@ -876,6 +888,10 @@ void RobustStereoDetector::clean(const cv::Mat& combined, cv::Mat& mask) {
     change_.copyTo(mask);
   }
   if (params_.min_blob_area <= 1 && !hysteresis()) return;
+  const bool agreed = hysteresis() && !disagreement.empty();
+  if (agreed)
+    CV_Assert(disagreement.type() == CV_8UC1 && disagreement.size() == mask.size() &&
+              disagreement.isContinuous());
   // Drop 8-connected blobs smaller than min_blob_area: flood fill with the
   // member stacks (reserved at the image size, so nothing allocates). 255 =
   // not yet visited, 1 = in the blob being filled.
@@ -918,12 +934,25 @@ void RobustStereoDetector::clean(const cv::Mat& combined, cv::Mat& mask) {
       const int seed_end = seed_rows * w;
       const auto colour_seed = static_cast<float>(params_.colour_seed_threshold);
       const float* cc = colourSeeds() ? combined_colour_.ptr<float>(0) : nullptr;
-      for (const int p : blob_pixels_)
-        seeds += p < seed_end && (c[p] > seed || (cc != nullptr && cc[p] > colour_seed)) ? 1 : 0;
+      if (agreed) {
+        // Only where the references agree: there a difference from both is
+        // not parallax that the pair itself already shows.
+        const auto agreed_seed = static_cast<float>(params_.agreed_seed_threshold);
+        const std::uint8_t* dis = disagreement.data;
+        for (const int p : blob_pixels_)
+          seeds +=
+              p < seed_end && dis[p] == 0 && (c[p] > agreed_seed || (cc != nullptr && cc[p] > colour_seed))
+                  ? 1
+                  : 0;
+      } else {
+        for (const int p : blob_pixels_)
+          seeds += p < seed_end && (c[p] > seed || (cc != nullptr && cc[p] > colour_seed)) ? 1 : 0;
+      }
     }
     const auto area = static_cast<int>(blob_pixels_.size());
+    const int min_seeds = agreed ? params_.agreed_min_seed_pixels : params_.min_seed_pixels;
     const bool keep =
-        area >= params_.min_blob_area && (!hysteresis() || seeds >= params_.min_seed_pixels) &&
+        area >= params_.min_blob_area && (!hysteresis() || seeds >= min_seeds) &&
         static_cast<double>(evidence) >= params_.min_evidence_fraction * static_cast<double>(area);
     for (const int p : blob_pixels_) m[p] = keep ? 2 : 0;
   }
@@ -934,12 +963,42 @@ void RobustStereoDetector::detect(const cv::Mat& live, const cv::Mat& reference,
   prepare(live, reference);
   changeAgainst(live, reference, change_);
   if (colourSeeds()) colour_score_.copyTo(combined_colour_);
-  clean(score_, mask);
+  clean(score_, cv::Mat(), mask);
+}
+
+void RobustStereoDetector::referenceDisagreement(const cv::Mat& reference, const cv::Mat& other_reference,
+                                                 cv::Mat& disagreement) {
+  if (!agreement()) {
+    disagreement.release();
+    return;
+  }
+  CV_Assert(other_reference.type() == reference.type() && other_reference.size() == reference.size());
+  // The other reference in the live view's place: this method's own score
+  // of what differs between the two taught views.
+  prepare(other_reference, reference);
+  reuse_gain_ = false;
+  changeAgainst(other_reference, reference, change_other_);
+  const auto threshold = static_cast<float>(params_.agreement_threshold);
+  agreement_tmp_.create(reference.size(), CV_8UC1);
+  for (int y = 0; y < reference.rows; ++y) {
+    const auto* sc = score_.ptr<float>(y);
+    auto* out = agreement_tmp_.ptr<std::uint8_t>(y);
+    for (int x = 0; x < reference.cols; ++x) out[x] = sc[x] > threshold ? 255 : 0;
+  }
+  squareMinMax<false>(agreement_tmp_, params_.agreement_dilate, morph_tmp_, disagreement);
 }
 
 void RobustStereoDetector::detectBracketed(const cv::Mat& live, const cv::Mat& reference,
                                            const cv::Mat& other_reference, cv::Mat& mask) {
+  referenceDisagreement(reference, other_reference, disagreement_);
+  detectBracketedGiven(live, reference, other_reference, disagreement_, mask);
+}
+
+void RobustStereoDetector::detectBracketedGiven(const cv::Mat& live, const cv::Mat& reference,
+                                                const cv::Mat& other_reference, const cv::Mat& disagreement,
+                                                cv::Mat& mask) {
   CV_Assert(other_reference.type() == reference.type() && other_reference.size() == reference.size());
+  CV_Assert(disagreement.empty() || (disagreement.type() == CV_8UC1 && disagreement.size() == live.size()));
   prepare(live, reference);
   reuse_gain_ = false;
   changeAgainst(live, other_reference, change_other_);
@@ -966,7 +1025,7 @@ void RobustStereoDetector::detectBracketed(const cv::Mat& live, const cv::Mat& r
       const auto* cs = colour_score_.ptr<float>(y);
       for (int x = 0; x < combined_.cols; ++x) cc[x] = std::min(cc[x], cs[x]);
     }
-  clean(combined_, mask);
+  clean(combined_, agreement() ? disagreement : cv::Mat(), mask);
 }
 
 }  // namespace vigil::dsp

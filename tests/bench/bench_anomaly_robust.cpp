@@ -53,8 +53,14 @@ const Frames& frames() {
   return f;
 }
 
+enum class Mode {
+  kSingle,
+  kBracketed,  // the pair's disagreement computed in every call (vigil detect / eval)
+  kGiven,      // the disagreement computed once (the firmware: once per pair of references)
+};
+
 template <typename Detector, typename Params>
-void run(benchmark::State& state, bool bracketed) {
+void run(benchmark::State& state, Mode mode) {
   cv::setNumThreads(1);
   Params params;
   params.max_disparity = kMaxDisparity;
@@ -65,11 +71,20 @@ void run(benchmark::State& state, bool bracketed) {
   }
   const Frames& f = frames();
   cv::Mat mask;
+  cv::Mat disagreement;
+  detector->referenceDisagreement(f.reference, f.other_reference, disagreement);
   auto once = [&] {
-    if (bracketed)
-      detector->detectBracketed(f.live, f.reference, f.other_reference, mask);
-    else
-      detector->detect(f.live, f.reference, mask);
+    switch (mode) {
+      case Mode::kSingle:
+        detector->detect(f.live, f.reference, mask);
+        break;
+      case Mode::kBracketed:
+        detector->detectBracketed(f.live, f.reference, f.other_reference, mask);
+        break;
+      case Mode::kGiven:
+        detector->detectBracketedGiven(f.live, f.reference, f.other_reference, disagreement, mask);
+        break;
+    }
   };
   once();  // allocates once
   for (auto _ : state) {
@@ -79,19 +94,27 @@ void run(benchmark::State& state, bool bracketed) {
 }
 
 void BM_RobustAnomaly(benchmark::State& state) {
-  run<vigil::dsp::RobustStereoDetector, vigil::dsp::RobustAnomalyParams>(state, false);
+  run<vigil::dsp::RobustStereoDetector, vigil::dsp::RobustAnomalyParams>(state, Mode::kSingle);
 }
 BENCHMARK(BM_RobustAnomaly)->Unit(benchmark::kMillisecond)->UseRealTime();
 
-// Against both bracketing references: two DP passes.
+// Against both bracketing references, their disagreement given: two DP
+// passes per frame, as the firmware's anomaly task runs it.
 void BM_RobustAnomalyBracketed(benchmark::State& state) {
-  run<vigil::dsp::RobustStereoDetector, vigil::dsp::RobustAnomalyParams>(state, true);
+  run<vigil::dsp::RobustStereoDetector, vigil::dsp::RobustAnomalyParams>(state, Mode::kGiven);
 }
 BENCHMARK(BM_RobustAnomalyBracketed)->Unit(benchmark::kMillisecond)->UseRealTime();
 
+// The same computing the references' disagreement too: three DP passes (a
+// new pair of references in the firmware, every call of vigil detect / eval).
+void BM_RobustAnomalyBracketedWithDisagreement(benchmark::State& state) {
+  run<vigil::dsp::RobustStereoDetector, vigil::dsp::RobustAnomalyParams>(state, Mode::kBracketed);
+}
+BENCHMARK(BM_RobustAnomalyBracketedWithDisagreement)->Unit(benchmark::kMillisecond)->UseRealTime();
+
 // The baseline: the dense method on the same frames.
 void BM_DenseAnomaly(benchmark::State& state) {
-  run<vigil::dsp::DenseStereoDetector, vigil::dsp::DenseAnomalyParams>(state, false);
+  run<vigil::dsp::DenseStereoDetector, vigil::dsp::DenseAnomalyParams>(state, Mode::kSingle);
 }
 BENCHMARK(BM_DenseAnomaly)->Unit(benchmark::kMillisecond)->UseRealTime();
 

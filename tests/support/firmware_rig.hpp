@@ -71,8 +71,11 @@ class SilenceableBase final : public vigil::drivers::BaseDriver {
 // straight line, a camera that shows `texture` (whatever the pose), and
 // simulated GPIO outputs. Files go into the test's scratch folder.
 struct Rig {
+  // alarm_settle_m >= 0 replaces the alarm logic's settle_m: the camera shows
+  // one texture wherever the robot is, so localisation holds for about a
+  // metre of the patrol only.
   explicit Rig(sim::ScriptedGamepadParams pad_params = {}, vigil::app::SafetyParams safety = {},
-               bool anomaly_task = true)
+               bool anomaly_task = true, double alarm_settle_m = -1.0)
       : base(sim::SimSkidSteerParams::ideal(), clock),
         link(base),
         pad({{0.0, 0.0, 0.0}, {6.0, 0.0, 0.0}}, vigil::drivers::TeleopMapping{}, pad_params),
@@ -102,6 +105,7 @@ struct Rig {
     params.events_dir = events_dir;
     params.safety = safety;
     params.anomaly.enabled = anomaly_task;
+    if (alarm_settle_m >= 0.0) params.anomaly.alarm.settle_m = alarm_settle_m;
     auto fw = Firmware::create(params, {&camera, &link, &pad, &outputs});
     EXPECT_TRUE(fw) << (fw ? "" : fw.error().message);
     firmware = std::move(*fw);

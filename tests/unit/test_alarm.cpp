@@ -145,7 +145,7 @@ TrackObservation placed(double t_s, double route_m, float x_px, double x_m, doub
 }
 
 TEST(AlarmLogic, ACandidateAlarmsOnlyAfterBeingFollowedLongEnough) {
-  AlarmLogic logic({}, kSpec, "robust");      // alarm_after_s 0.5, settle_m 1
+  AlarmLogic logic({}, kSpec, "robust");      // alarm_after_s 0.5, settle_m 2
   logic.update(seen(0.0, 0.0, 0.0f, false));  // the pass started at 0 m
   EXPECT_FALSE(logic.update(placed(0.1, 2.0, 100.0f, 5.0, 3.0)));
   EXPECT_FALSE(logic.update(placed(0.3, 2.1, 101.0f, 5.0, 3.0)));
@@ -160,12 +160,12 @@ TEST(AlarmLogic, ACandidateAlarmsOnlyAfterBeingFollowedLongEnough) {
 
 TEST(AlarmLogic, NoAlarmBeforeTheRobotHasSettledOnTheRoute) {
   AlarmLogic logic({}, kSpec, "robust");
-  for (int i = 0; i <= 20; ++i)  // 0.0 .. 0.95 m along the route in 2 s
-    EXPECT_FALSE(logic.update(placed(0.1 * i, 0.0475 * i, 100.0f, 2.0, 1.0)));
+  for (int i = 0; i <= 20; ++i)  // 0.0 .. 1.9 m along the route in 2 s (settle_m 2)
+    EXPECT_FALSE(logic.update(placed(0.1 * i, 0.095 * i, 100.0f, 3.0, 1.0)));
   // Beyond settle_m the same blob becomes a candidate and alarms 0.5 s on.
   bool alarmed = false;
   for (int i = 0; i <= 10 && !alarmed; ++i)
-    alarmed = logic.update(placed(2.1 + 0.1 * i, 1.0 + 0.05 * i, 100.0f, 2.0, 1.0)).has_value();
+    alarmed = logic.update(placed(2.1 + 0.1 * i, 2.0 + 0.05 * i, 100.0f, 3.0, 1.0)).has_value();
   EXPECT_TRUE(alarmed);
 }
 
@@ -416,6 +416,96 @@ TEST(AlarmLogic, TwoFiltersTakingUpOneBlobDoNotHideItsMemoryFromEachOther) {
   }
   EXPECT_EQ(alarms, 1);
   EXPECT_EQ(logic.alarmsRaised(), 1u);
+}
+
+// A sighting placed where the geometry puts it: the range is the distance
+// from the robot, at (route_m, 0).
+TrackObservation placedAt(double t_s, double route_m, float x_px, double x_m, double y_m) {
+  return placed(t_s, route_m, x_px, x_m, y_m, std::hypot(x_m - route_m, y_m));
+}
+
+// Where a foot seen `range_m` away along the bearing to (x_m, y_m) lies.
+TrackObservation placedAlong(double t_s, double route_m, float x_px, double x_m, double y_m, double range_m) {
+  const double b = std::atan2(y_m, x_m - route_m);
+  return placed(t_s, route_m, x_px, route_m + range_m * std::cos(b), range_m * std::sin(b), range_m);
+}
+
+TEST(AlarmLogic, AFollowedWalkersFootHiddenForAFrameKeepsItsRange) {
+  // Office seed 2: the walker 4.5 m away behind a partition, its legs hidden
+  // for a frame: the blob's lowest pixel placed it 11 m out along its
+  // bearing, the memory went there, and found again 1.2 s later 1.5 m from
+  // where it really was, it alarmed a second time.
+  AlarmLogic logic({}, kSpec, "robust");
+  logic.update(seen(0.0, 0.0, 0.0f, false));
+  int alarms = 0;
+  double t = 10.0;
+  for (; t <= 11.0; t += 1.0 / 15.0)
+    alarms += logic.update(placedAt(t, 5.0 + 0.25 * (t - 10.0), 100.0f, 5.0 + (t - 10.0), 4.5)) ? 1 : 0;
+  EXPECT_EQ(alarms, 1);
+  alarms += logic.update(placedAlong(t, 5.27, 102.0f, 6.1, 4.5, 11.0)) ? 1 : 0;
+  logic.update(seen(t + 0.07, 5.27, 102.0f, false));
+  for (double u = 0.0; u <= 0.8; u += 1.0 / 15.0)
+    alarms += logic.update(placedAt(t + 1.2 + u, 5.6 + 0.25 * u, 110.0f, 7.5 + u, 3.0)) ? 1 : 0;
+  EXPECT_EQ(alarms, 1);
+}
+
+TEST(AlarmLogic, AFootBeyondTheRangeCapIsFoundByBearingAndKeepsThePlace) {
+  // Lab seed 3: the walker found again by a track whose foot was never on the
+  // floor (12 m, the cap): placed there, it moved the walker's memory 6 m
+  // off, and the walker seen properly 1 s later alarmed again.
+  AlarmLogic logic({}, kSpec, "robust");
+  logic.update(seen(0.0, 0.0, 0.0f, false));
+  int alarms = 0;
+  for (double t = 0.0; t <= 1.0; t += 1.0 / 15.0)
+    alarms += logic.update(placedAt(10.0 + t, 5.0, 100.0f, 6.0 + 0.5 * t, 3.0)) ? 1 : 0;
+  logic.update(seen(11.1, 5.0, 100.0f, false));
+  EXPECT_EQ(alarms, 1);
+  for (double t = 0.0; t <= 0.8; t += 1.0 / 15.0)  // its legs hidden: a foot at the horizon
+    alarms += logic.update(placedAlong(12.0 + t, 5.2, 104.0f, 6.6, 3.0, 12.0)) ? 1 : 0;
+  logic.update(seen(12.9, 5.2, 104.0f, false));
+  for (double t = 0.0; t <= 0.8; t += 1.0 / 15.0)
+    alarms += logic.update(placedAt(13.9 + t, 5.5, 110.0f, 7.1 + 0.5 * t, 3.0)) ? 1 : 0;
+  EXPECT_EQ(alarms, 1);
+  EXPECT_EQ(logic.alarmsRaised(), 1u);
+}
+
+TEST(AlarmLogic, AFilterSlidingOntoANearerBlobLeavesTheWalkersMemory) {
+  // Lab seed 1: the filter on the walker slid onto the suitcase 3 m nearer,
+  // 5 degrees off: followed on, the walker's memory moved onto the suitcase,
+  // which never alarmed (and the walker, found again, did a second time).
+  AlarmLogic logic({}, kSpec, "robust");
+  logic.update(seen(0.0, 0.0, 0.0f, false));
+  int alarms = 0;
+  for (double t = 0.0; t <= 1.0; t += 1.0 / 15.0)
+    alarms += logic.update(placedAt(10.0 + t, 4.0, 100.0f, 7.5, 1.2 + t)) ? 1 : 0;
+  EXPECT_EQ(alarms, 1);
+  for (double t = 1.0 + 1.0 / 15.0; t <= 2.5; t += 1.0 / 15.0)
+    alarms += logic.update(placedAt(10.0 + t, 4.0, 110.0f, 5.0, 0.2)) ? 1 : 0;
+  EXPECT_EQ(alarms, 2) << "the suitcase is an object of its own";
+}
+
+TEST(AlarmLogic, AWalkingSightingIsNotHiddenByAnotherFiltersCandidate) {
+  // Lab seed 1: the walker lost at 4.4 m and found again 2.9 s later, 2.6 m
+  // on; the other filter's candidate on the suitcase, its foot jumping
+  // (unsure), lay nearer to the walker's memory and hid it: a second alarm.
+  AlarmLogic logic({}, kSpec, "robust");
+  logic.update(seen(0.0, 0.0, 0.0f, false), 0);
+  logic.update(seen(0.0, 0.0, 0.0f, false), 1);
+  int alarms = 0;
+  for (double t = 117.0; t <= 119.0; t += 1.0 / 15.0)
+    alarms += logic.update(placedAt(t, 3.5, 40.0f, 7.64, 0.28 - (119.0 - t)), 0) ? 1 : 0;
+  logic.update(seen(119.07, 3.5, 40.0f, false), 0);
+  EXPECT_EQ(alarms, 1);
+  for (int k = 0; k <= 8; ++k) {  // the walker's candidate decides at k = 8, 0.53 s on
+    const double t = 121.37 + k / 15.0;
+    // The suitcase's candidate, taken up a frame later: still a candidate.
+    if (k >= 1) {
+      const double y = 1.4 - 0.84 * (k - 1) / 7.0;  // its foot jumping towards the robot
+      alarms += logic.update(placed(t - 0.03, 4.0, 300.0f, 6.13, y, std::hypot(2.13, y)), 1) ? 1 : 0;
+    }
+    alarms += logic.update(placedAt(t, 4.0, 80.0f, 7.6 + 0.02 * k, 2.35 + 0.075 * k), 0) ? 1 : 0;
+  }
+  EXPECT_EQ(logic.alarmsRaised(), 1u) << "the walker is the walker";
 }
 
 TEST(AlarmLogic, ClearBlobColumnsTakesTheWholeBlobAndNothingBeyondIt) {

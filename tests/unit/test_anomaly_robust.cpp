@@ -178,6 +178,42 @@ TEST(RobustAnomaly, BracketedFlagsOnlyWhatDiffersFromBothReferences) {
   EXPECT_LE(outside(bracketed, object), object.area() / 10);
 }
 
+TEST(RobustAnomaly, SeedsOnlyWhereTheReferencesAgree) {
+  const cv::Mat scene = texture({kW, kH}, 5, 1.5);
+  const cv::Mat reference = scene;
+  // Where the two taught views differ from each other (a near shelf seen
+  // 35 cm apart): the other reference has something there the first lacks.
+  const cv::Rect disagree(100, 40, 60, 48);
+  const cv::Mat other = withBox(roll(scene, 14), disagree, 93);
+  const cv::Rect agree(400, 40, 60, 48);
+  const cv::Mat live_in_disagreement = withBox(roll(scene, 7), disagree, 94);
+  const cv::Mat live_in_agreement = withBox(roll(scene, 7), agree, 94);
+
+  RobustStereoDetector detector = makeRobust();
+  cv::Mat disagreement;
+  detector.referenceDisagreement(reference, other, disagreement);
+  ASSERT_EQ(disagreement.type(), CV_8UC1);
+  EXPECT_GT(cv::countNonZero(disagreement(disagree)), disagree.area() / 2);
+  EXPECT_EQ(cv::countNonZero(disagreement(agree)), 0);
+
+  cv::Mat mask, given;
+  detector.detectBracketed(live_in_agreement, reference, other, mask);
+  EXPECT_GE(recall(mask, agree), 0.9);
+  detector.detectBracketedGiven(live_in_agreement, reference, other, disagreement, given);
+  EXPECT_EQ(cv::countNonZero(mask != given), 0) << "the map given is the one detectBracketed makes";
+  // A change there differs from both references, but so would parallax:
+  // no seeds inside the disagreement.
+  detector.detectBracketed(live_in_disagreement, reference, other, mask);
+  EXPECT_EQ(cv::countNonZero(mask(disagree)), 0);
+  RobustAnomalyParams off;
+  off.agreement_threshold = 0.0;
+  RobustStereoDetector without = makeRobust(off);
+  without.referenceDisagreement(reference, other, disagreement);
+  EXPECT_TRUE(disagreement.empty());
+  without.detectBracketed(live_in_disagreement, reference, other, mask);
+  EXPECT_GE(recall(mask, disagree), 0.5) << "without the agreement rule it is found";
+}
+
 TEST(RobustAnomaly, GreyInputWorksToo) {
   RobustStereoDetector detector = makeRobust();
   cv::Mat grey;
@@ -208,6 +244,10 @@ TEST(RobustAnomaly, RejectsBadParameters) {
   EXPECT_TRUE(rejects([](RobustAnomalyParams& p) { p.stereo.occlusion_cost = 0; }));
   EXPECT_TRUE(rejects([](RobustAnomalyParams& p) { p.grow_threshold = 2.0; }));  // above the seed level
   EXPECT_TRUE(rejects([](RobustAnomalyParams& p) { p.min_seed_pixels = 0; }));
+  EXPECT_TRUE(rejects([](RobustAnomalyParams& p) { p.agreement_threshold = -1.0; }));
+  EXPECT_TRUE(rejects([](RobustAnomalyParams& p) { p.agreement_dilate = 4; }));
+  EXPECT_TRUE(rejects([](RobustAnomalyParams& p) { p.agreed_seed_threshold = 0.5; }));  // below growth
+  EXPECT_TRUE(rejects([](RobustAnomalyParams& p) { p.agreed_min_seed_pixels = 0; }));
   EXPECT_FALSE(rejects([](RobustAnomalyParams&) {}));
 }
 
@@ -236,6 +276,17 @@ TEST(RobustAnomaly, NoAllocationPerFrame) {
     vigil::test::AllocationScope scope;
     for (int i = 0; i < 5; ++i) detector.detectBracketed(live, reference, other, mask);
     EXPECT_EQ(scope.count(), 0U) << "detectBracketed";
+  }
+  cv::Mat disagreement;
+  detector.referenceDisagreement(reference, other, disagreement);
+  detector.detectBracketedGiven(live, reference, other, disagreement, mask);
+  {
+    vigil::test::AllocationScope scope;
+    for (int i = 0; i < 5; ++i) {
+      detector.referenceDisagreement(reference, other, disagreement);  // a new pair of references
+      detector.detectBracketedGiven(live, reference, other, disagreement, mask);
+    }
+    EXPECT_EQ(scope.count(), 0U) << "referenceDisagreement and detectBracketedGiven";
   }
   EXPECT_EQ(mask.data, mask_data);
 }

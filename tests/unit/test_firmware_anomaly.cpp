@@ -53,8 +53,13 @@ int alarmLines(const Rig& rig) {
   return static_cast<int>(alarms.size());
 }
 
+// The settling distance as it was (1 m): the rig's scene is the same
+// wherever the robot is and localisation is lost after ~1.5 m of the
+// patrol; the 2 m default is test_alarm's.
+constexpr double kRigSettleM = 1.0;
+
 TEST(FirmwareAnomaly, AnObjectInViewRaisesOneAlarmWithEventSnapshotLampAndSiren) {
-  Rig rig;
+  Rig rig({}, {}, true, kRigSettleM);
   ASSERT_NO_FATAL_FAILURE(teachAndPatrolTwoSeconds(rig));
   EXPECT_GT(rig.firmware->anomalyStatus().frames_processed, 20u);
   EXPECT_TRUE(rig.firmware->alarms().empty()) << "nothing new in view yet";
@@ -88,7 +93,7 @@ TEST(FirmwareAnomaly, AnObjectInViewRaisesOneAlarmWithEventSnapshotLampAndSiren)
 TEST(FirmwareAnomaly, TwoObjectsInViewAtOnceRaiseAnAlarmEach) {
   // One filter follows one blob for as long as it is there; the second
   // target's filter (AnomalyTaskParams::targets = 2) takes the other.
-  Rig rig;
+  Rig rig({}, {}, true, kRigSettleM);
   ASSERT_NO_FATAL_FAILURE(teachAndPatrolTwoSeconds(rig));
   ASSERT_TRUE(rig.firmware->alarms().empty());
   // Two boxes on opposite sides of the robot, from the same frame on.

@@ -66,12 +66,11 @@ class SimAnomaly : public ::testing::Test {
 // What the closed loop shows today (docs/anomaly.md "In the closed loop"):
 // alarms only on the scenario's objects, each with its event line and
 // snapshot, the siren and the ALARM state for each, the track on the object
-// while confirmed, the walker alarmed exactly once. Not yet: the office's
-// suitcase (dark on the dark carpet) is confirmed for a single frame only, too
-// short for alarm_after_s, so only the corridor and the lab assert its alarm;
-// the lab's walker is locked 2.1 s after it is first visible (the detector
-// has no pixel on it before), so only the corridor and the office assert the
-// lock within 1 s.
+// while confirmed, the walker and the suitcase alarmed exactly once each (the
+// office's suitcase since the robust seeds where the references agree). Not
+// yet: the lab's walker is locked 1.5-1.6 s after it is first visible (the
+// detector has no pixel on it in the patrol's first quarter metre), so only
+// the corridor and the office assert the lock within 1 s.
 void expectAlarmsOnlyOnObjects(const SimSummary& s, const std::filesystem::path& out,
                                double max_person_lock_s = 1.0) {
   EXPECT_TRUE(s.completed);
@@ -115,7 +114,8 @@ TEST_F(SimAnomaly, OfficeAlarmsOnlyOnTheScenarioObjects) {
   opt.out_dir = vigil::test::scratchDir("sim_anomaly_office");
   const SimSummary s = run(opt, "office");
   expectAlarmsOnlyOnObjects(s, opt.out_dir);
-  // Measured 5.1 px: the walker stays small (< 2000 px) in the office.
+  EXPECT_EQ(s.suitcase_alarms, 1);
+  // Measured 4.4 px: the walker stays small (< 2000 px) in the office.
   EXPECT_LE(*s.tracking_error_px, 10.0);
 }
 
@@ -138,11 +138,11 @@ TEST_F(SimAnomaly, LabAlarmsOnlyOnTheScenarioObjects) {
   opt.suitcase = opt.person = true;
   opt.out_dir = vigil::test::scratchDir("sim_anomaly_lab");
   const SimSummary s = run(opt, "lab");
-  expectAlarmsOnlyOnObjects(s, opt.out_dir, 3.0);  // measured 2.13 s
+  expectAlarmsOnlyOnObjects(s, opt.out_dir, 2.0);  // measured 1.47 s (2.13 s before the agreed seeds)
   // The walker is in view nearly all the pass: the suitcase alarms through
   // the second target's filter (docs/anomaly.md "Two targets").
   EXPECT_EQ(s.suitcase_alarms, 1);
-  // Measured 5.2 px, the 10 (docs/anomaly.md "The middle of the flat top").
+  // Measured 4.5 px, the 10 (docs/anomaly.md "The middle of the flat top").
   EXPECT_LE(*s.tracking_error_px, 10.0);
 }
 

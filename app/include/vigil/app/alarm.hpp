@@ -30,8 +30,12 @@
 //   - otherwise it is new: remembered, and it alarms.
 // Followed on after that, an object whose foot is seen to walk (the same
 // test over the longer time) is a walker from then on.
-// A track that jumps more than max_step_deg per frame while confirmed has
-// moved to another blob and is judged afresh. The memory is cleared at the
+// A track that jumps more than max_step_deg per frame while confirmed, or
+// whose foot moves more than the range error and a walk allow, has moved to
+// another blob and is judged afresh; a foot suddenly much farther is hidden
+// behind something (the range it had is kept), and one at or above the
+// horizon places nothing: such a sighting is matched to an object along its
+// bearing, and the object keeps its place. The memory is cleared at the
 // start of each pass, so that a suitcase still there on the next lap is
 // reported again. Without a pose (a firmware without odometry) the older
 // bearing rule applies: same object when within same_object_azimuth_deg and
@@ -93,11 +97,14 @@ struct AlarmParams {
   double implausible_speed_mps = 3.0;
   // No alarm before the robot has gone this far along the route in a pass:
   // a patrol may start up to ~30 cm off the taught start, and until the
-  // steering law has brought the robot onto the path (measured: 1.2-1.3 m in
-  // the simulated worlds) surfaces near it are seen with more parallax than
-  // the detectors' disparity range covers (office seed 5: the foot of a
-  // cabinet 1.5 m away, at 0.47 m along the route).
-  double settle_m = 1.0;
+  // steering law has brought the robot onto the path surfaces near it are
+  // seen with more parallax than the detectors' disparity range covers
+  // (office seed 5: the foot of a cabinet 1.5 m away, at 0.47 m along the
+  // route). Measured in the lab (trajectory.csv): a start 27 cm off is still
+  // 17 / 13 / 10 cm off at 1 / 1.5 / 2 m, and with the robust method's seeds
+  // where the references agree, lab seeds 5 and 6 without anomalies alarmed
+  // on a bookshelf's edge 1 m to the right at 1.29 and 1.73 m (none at 2).
+  double settle_m = 2.0;
 };
 
 // One alarm (plain data, for the event log, the snapshot and telemetry).
@@ -177,6 +184,7 @@ class AlarmLogic {
     double azimuth_deg = 0.0;
     std::int64_t stamp_ns = 0;  // last seen
     bool has_position = false;
+    bool grounded = true;  // its foot placed it on the floor (see sighting())
     Motion motion = Motion::kStill;
     double x_m = 0.0;  // last seen here
     double y_m = 0.0;
@@ -205,7 +213,7 @@ class AlarmLogic {
   Motion motionOf(const TrackStart& from, const Remembered& seen) const;
   static constexpr std::size_t kMaxObjects = 64;
 
-  static Remembered sighting(const TrackObservation& obs, double azimuth_deg);
+  Remembered sighting(const TrackObservation& obs, double azimuth_deg) const;
   std::optional<std::size_t> findNearByBearing(double route_m, double azimuth_deg,
                                                std::int64_t stamp_ns) const;
   // What one filter's track is doing.
@@ -216,7 +224,31 @@ class AlarmLogic {
   };
   std::optional<std::size_t> findNear(const Remembered& seen, Motion motion, const Follower& asking) const;
   bool followedByAnother(std::size_t object, const Follower& asking) const;
-  bool nearerToAnotherCandidate(std::size_t object, const Remembered& seen, const Follower& asking) const;
+  // A followed object's foot seen suddenly farther than the range error and
+  // a walk allow is hidden, not gone away: a walker's legs behind a desk or a
+  // partition leave the blob's lowest pixel above the floor, which places it
+  // metres too far (office seed 2: from 4.5 m to 11.1 m in one frame, and
+  // found again 6.8 m from that the walker alarmed twice). It keeps the
+  // range it had, in its new direction.
+  Remembered withHeldRange(const Remembered& before, Remembered seen) const;
+  // A followed object seen, from one frame to the next, farther from where
+  // it was than the range error, a walk and kSameSpotM allow: the filter
+  // slid onto another blob within max_step_deg (lab seed 1: from the walker
+  // onto the suitcase 2.5 m nearer, and the walker's memory went with it).
+  bool jumped(const Remembered& before, const Remembered& seen) const;
+  // A sighting not grounded of a placed object: it keeps its place, seen in
+  // a new direction and time.
+  static void seenInPlace(Remembered& o, const Remembered& seen);
+  // How far o is from the ray along seen's bearing (a sighting not grounded).
+  static double fromBearing(const Remembered& o, const Remembered& seen);
+  // How much nearer `seen` is to `o` than the most it may be from it to be
+  // it (same_place_m, the range error, a walker's walk since); none when it
+  // cannot be it (too far, or one still and the other walking).
+  std::optional<double> slackTo(const Remembered& o, const Remembered& seen, Motion motion) const;
+  // Another filter's candidate just now fits `object` better than this
+  // sighting does with `slack`.
+  bool claimedByAnotherCandidate(std::size_t object, const Remembered& seen, double slack,
+                                 const Follower& asking) const;
   // The remembered object (other than `except`) nearest to p within
   // kSameSpotM, if any: p is on its very spot.
   std::optional<std::size_t> onTheSpotOf(const Remembered& p, std::optional<std::size_t> except = {}) const;

@@ -344,6 +344,13 @@ class Firmware {
   AnomalyInput anomaly_input_;
   AnomalyStatus anomaly_status_{};
   cv::Mat anomaly_live_, anomaly_ref_, anomaly_ref_other_, anomaly_mask_;
+  // Where the bracketing pair disagree with each other (the robust method
+  // seeds only where they agree): computed once per pair, in the matched
+  // reference's own azimuth, and rolled with it every frame. Anomaly task
+  // only; forgotten at the start of each pass (a new route may be loaded).
+  int disagreement_matched_ = -1;
+  int disagreement_other_ = -1;
+  cv::Mat other_in_matched_azimuth_, pair_disagreement_, anomaly_disagreement_;
   cv::Mat target_mask_;  // the mask less the columns of the blobs the earlier targets hold
   std::array<AlarmSlot, kAlarmSlots> alarm_slots_{};
   std::atomic<std::size_t> alarm_filled_{0};  // a running count: anomaly fills, io writes

@@ -33,6 +33,24 @@ class AnomalyDetector {
     (void)other_reference;
     detect(live, reference, mask);
   }
+  // Where the two references differ from each other (CV_8UC1, 255 = they
+  // disagree; aligned as they are), for detectBracketedGiven: the firmware
+  // computes it once per pair of references rather than every frame. Empty
+  // for methods that do not use it.
+  virtual void referenceDisagreement(const cv::Mat& reference, const cv::Mat& other_reference,
+                                     cv::Mat& disagreement) {
+    (void)reference;
+    (void)other_reference;
+    disagreement.release();
+  }
+  // detectBracketed with that map given (referenceDisagreement of the same
+  // pair); methods without it ignore it.
+  virtual void detectBracketedGiven(const cv::Mat& live, const cv::Mat& reference,
+                                    const cv::Mat& other_reference, const cv::Mat& disagreement,
+                                    cv::Mat& mask) {
+    (void)disagreement;
+    detectBracketed(live, reference, other_reference, mask);
+  }
   // Methods that search for horizontal correspondences (sparse, dense,
   // robust) bound it by this many pixels either way; others ignore it.
   virtual void setMaxDisparity(int pixels) { (void)pixels; }

@@ -145,6 +145,26 @@ struct RobustAnomalyParams {
   double seed_threshold = 1.8;
   double grow_threshold = 0.85;
   int min_seed_pixels = 3;
+  // Seeds only where the two references agree (ours; detectBracketed with
+  // hysteresis). Where the two taught views already differ from each other,
+  // the live view differs from both by parallax alone: a bookshelf a metre
+  // away, seen 35 cm apart along the route, shifts and grows more than a
+  // per-row DP explains, and so it does for a robot still 10-25 cm off the
+  // taught path. The references' own score (other_reference as the live
+  // view against reference) above agreement_threshold, dilated to
+  // agreement_dilate x agreement_dilate, is their disagreement; with it, a
+  // bracketed blob is kept only if at least agreed_min_seed_pixels of its
+  // pixels outside the disagreement score above agreed_seed_threshold (the
+  // blob may grow into it; seed_threshold and min_seed_pixels then serve
+  // detect() alone). Measured on the simulated exports (docs/anomaly.md
+  // "Where the references agree"): the false blobs lie 93 % inside the
+  // disagreement (median), the objects' 0 %; so the seed level can drop to
+  // 1.5 and the lab's total falls 0.55 -> 0.44 with every dim / lamp-off
+  // set's false-alarm images within 3.6 %. 0 = off.
+  double agreement_threshold = 0.85;
+  int agreement_dilate = 5;
+  double agreed_seed_threshold = 1.5;
+  int agreed_min_seed_pixels = 5;
   // Rows at the bottom of the panorama left out (0 = none): the floor right
   // around the robot, where the parallax of a patterned floor exceeds any
   // disparity bound and nothing the robot must report is only there.
@@ -181,9 +201,19 @@ class RobustStereoDetector final : public AnomalyDetector {
   // normalise.window columns. mask: CV_8UC1, live coordinates, 255 =
   // anomalous.
   void detect(const cv::Mat& live, const cv::Mat& reference, cv::Mat& mask) override;
-  // As detect(), flagging only what differs from both references.
+  // As detect(), flagging only what differs from both references; seeds
+  // where they agree (agreement_threshold), their disagreement computed here.
   void detectBracketed(const cv::Mat& live, const cv::Mat& reference, const cv::Mat& other_reference,
                        cv::Mat& mask) override;
+  // The same with the references' disagreement given (referenceDisagreement
+  // of the same pair, aligned as they are): the firmware computes it once
+  // per pair. An empty map: seeds as detect()'s.
+  void detectBracketedGiven(const cv::Mat& live, const cv::Mat& reference, const cv::Mat& other_reference,
+                            const cv::Mat& disagreement, cv::Mat& mask) override;
+  // CV_8UC1, 255 where other_reference differs from reference (see
+  // agreement_threshold); empty when agreement_threshold is 0.
+  void referenceDisagreement(const cv::Mat& reference, const cv::Mat& other_reference,
+                             cv::Mat& disagreement) override;
   // Sets D (clamped to 1..255); takes effect at the next detect().
   void setMaxDisparity(int pixels) override;
 
@@ -261,6 +291,8 @@ class RobustStereoDetector final : public AnomalyDetector {
   cv::Mat combined_colour_;              // the same for the colour score
   cv::Mat change_;
   cv::Mat change_other_;
+  cv::Mat disagreement_;  // detectBracketed's own referenceDisagreement
+  cv::Mat agreement_tmp_;
   cv::Mat opened_;
   cv::Mat evidence_;  // CV_8UC1, live coordinates: structure or colour changed
   cv::Mat morph_tmp_;
@@ -284,8 +316,10 @@ class RobustStereoDetector final : public AnomalyDetector {
     return hysteresis() && params_.colour_threshold > 0.0 && params_.colour_seed_threshold > 0.0;
   }
   // Opening, bottom rows, blob filter; `combined` is the score the seeds
-  // are taken from (hysteresis only).
-  void clean(const cv::Mat& combined, cv::Mat& mask);
+  // are taken from (hysteresis only); with a non-empty `disagreement` the
+  // seeds are the agreed ones (agreement_threshold).
+  void clean(const cv::Mat& combined, const cv::Mat& disagreement, cv::Mat& mask);
+  bool agreement() const { return hysteresis() && params_.agreement_threshold > 0.0; }
 };
 
 }  // namespace vigil::dsp
