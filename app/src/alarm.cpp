@@ -198,19 +198,32 @@ std::optional<std::size_t> AlarmLogic::findNear(const Remembered& seen, Motion m
   return best;
 }
 
+namespace {
+
+// Seconds from one sighting's stamp to a later one's (0 if not later).
+double secondsBetween(std::int64_t from_ns, std::int64_t to_ns) {
+  return std::max(0.0, static_cast<double>(to_ns - from_ns) / 1e9);
+}
+
+}  // namespace
+
+AlarmLogic::RobotPosition AlarmLogic::robotAt(const Remembered& seen) {
+  return {seen.x_m - seen.range_m * std::cos(seen.bearing_rad),
+          seen.y_m - seen.range_m * std::sin(seen.bearing_rad)};
+}
+
 AlarmLogic::Remembered AlarmLogic::withHeldRange(const Remembered& before, Remembered seen) const {
   if (!seen.has_position || !before.has_position) return seen;
-  const double dt_s = std::max(0.0, static_cast<double>(seen.stamp_ns - before.stamp_ns) / 1e9);
+  const double dt_s = secondsBetween(before.stamp_ns, seen.stamp_ns);
   const double farthest =
       before.range_m * (1.0 + params_.range_error_fraction) + params_.walking_speed_mps * dt_s;
   if (seen.range_m <= farthest) return seen;
   // From the robot where it is now, along the new bearing, at the range the
   // object had.
-  const double robot_x = seen.x_m - seen.range_m * std::cos(seen.bearing_rad);
-  const double robot_y = seen.y_m - seen.range_m * std::sin(seen.bearing_rad);
+  const RobotPosition robot = robotAt(seen);
   seen.range_m = before.range_m;
-  seen.x_m = robot_x + seen.range_m * std::cos(seen.bearing_rad);
-  seen.y_m = robot_y + seen.range_m * std::sin(seen.bearing_rad);
+  seen.x_m = robot.x_m + seen.range_m * std::cos(seen.bearing_rad);
+  seen.y_m = robot.y_m + seen.range_m * std::sin(seen.bearing_rad);
   return seen;
 }
 
@@ -224,15 +237,14 @@ double AlarmLogic::fromBearing(const Remembered& o, const Remembered& seen) {
   // The ray from the robot along the sighting's bearing; its nearest point to o.
   const double ux = std::cos(seen.bearing_rad);
   const double uy = std::sin(seen.bearing_rad);
-  const double robot_x = seen.x_m - seen.range_m * ux;
-  const double robot_y = seen.y_m - seen.range_m * uy;
-  const double along = std::max(0.0, (o.x_m - robot_x) * ux + (o.y_m - robot_y) * uy);
-  return std::hypot(o.x_m - (robot_x + along * ux), o.y_m - (robot_y + along * uy));
+  const RobotPosition robot = robotAt(seen);
+  const double along = std::max(0.0, (o.x_m - robot.x_m) * ux + (o.y_m - robot.y_m) * uy);
+  return std::hypot(o.x_m - (robot.x_m + along * ux), o.y_m - (robot.y_m + along * uy));
 }
 
 bool AlarmLogic::jumped(const Remembered& before, const Remembered& seen) const {
   if (!seen.has_position || !before.has_position || !seen.grounded) return false;
-  const double dt_s = std::max(0.0, static_cast<double>(seen.stamp_ns - before.stamp_ns) / 1e9);
+  const double dt_s = secondsBetween(before.stamp_ns, seen.stamp_ns);
   const double step = params_.range_error_fraction * std::max(seen.range_m, before.range_m) +
                       params_.walking_speed_mps * dt_s + kSameSpotM;
   return std::hypot(seen.x_m - before.x_m, seen.y_m - before.y_m) > step;
@@ -241,7 +253,7 @@ bool AlarmLogic::jumped(const Remembered& before, const Remembered& seen) const 
 std::optional<double> AlarmLogic::slackTo(const Remembered& o, const Remembered& seen, Motion motion) const {
   // A walker that has just stopped is still the walker for a moment.
   constexpr double kWalkerStopsS = 2.0;
-  const double gap_s = std::max(0.0, static_cast<double>(seen.stamp_ns - o.stamp_ns) / 1e9);
+  const double gap_s = secondsBetween(o.stamp_ns, seen.stamp_ns);
   const double apart = !seen.grounded ? fromBearing(o, seen)
                        : !o.grounded  ? fromBearing(seen, o)
                                       : std::hypot(seen.x_m - o.x_m, seen.y_m - o.y_m);

@@ -37,6 +37,14 @@ TrackObservation seen(double t_s, double route_m, float x_px, bool confirmed = t
   return o;
 }
 
+// The logic with the pass started at 0 m for the first two filters.
+AlarmLogic twoFiltersStarted() {
+  AlarmLogic logic({}, kSpec, "robust");
+  logic.update(seen(0.0, 0.0, 0.0f, false), 0);
+  logic.update(seen(0.0, 0.0, 0.0f, false), 1);
+  return logic;
+}
+
 TEST(AlarmLogic, OneAlarmPerFollowedObject) {
   AlarmLogic logic(bearingOnly(), kSpec, "dense");
   EXPECT_FALSE(logic.update(seen(0.0, 1.0, 100.0f, false)));
@@ -266,9 +274,7 @@ TEST(AlarmLogic, AFootThatJumpsFasterThanAnyoneWalksDoesNotAlarm) {
 // Two filters at once (AnomalyTaskParams::targets): the object memory is
 // shared, each filter is followed on its own.
 TEST(AlarmLogic, TwoFiltersOnTwoObjectsAlarmTwiceAndOnOneObjectOnce) {
-  AlarmLogic logic({}, kSpec, "robust");
-  logic.update(seen(0.0, 0.0, 0.0f, false), 0);
-  logic.update(seen(0.0, 0.0, 0.0f, false), 1);
+  AlarmLogic logic = twoFiltersStarted();
   // A walker (filter 0) and, 3 m from it, a suitcase (filter 1), the same frames.
   int walker = 0;
   int suitcase = 0;
@@ -293,9 +299,7 @@ TEST(AlarmLogic, AStillObjectBesideAWalkerFollowedByTheOtherFilterIsNew) {
   // Lab seed 1: filter 0 follows the walker, filter 1 finds the suitcase
   // 1 m from it. Alone, a still sighting that near a walker seen just now is
   // "the walker, stopped"; but the walker is seen at this instant elsewhere.
-  AlarmLogic logic({}, kSpec, "robust");
-  logic.update(seen(0.0, 0.0, 0.0f, false), 0);
-  logic.update(seen(0.0, 0.0, 0.0f, false), 1);
+  AlarmLogic logic = twoFiltersStarted();
   int alarms = 0;
   for (double t = 0.0; t <= 1.0; t += 1.0 / 15.0)
     alarms += logic.update(placed(5.0 + t, 2.0, 100.0f, 4.0 + 1.1 * t, 3.0), 0) ? 1 : 0;
@@ -322,9 +326,7 @@ TEST(AlarmLogic, ASightingOnTheVerySpotOfARememberedObjectIsIt) {
   // Corridor seed 2: the second filter slid onto the suitcase, already
   // alarmed, from beside it; over its first half second its foot moved, and
   // "walking" it was not taken for the still suitcase: a second alarm.
-  AlarmLogic logic({}, kSpec, "robust");
-  logic.update(seen(0.0, 0.0, 0.0f, false), 0);
-  logic.update(seen(0.0, 0.0, 0.0f, false), 1);
+  AlarmLogic logic = twoFiltersStarted();
   EXPECT_EQ(follow(logic, 10.0, 1.0, 300.0f, 3.55, 0.28, 0.0, 0.0), 1);
   int alarms = 0;
   for (double t = 0.0; t <= 0.6; t += 1.0 / 15.0) {
@@ -341,9 +343,7 @@ TEST(AlarmLogic, ACandidateOnARememberedObjectDoesNotHideTheWalkerFromItsMemory)
   // its candidate nearer to the walker's last sighting than the walker now.
   // That candidate is the suitcase (on its very spot), not the walker: the
   // walker's memory stays open to filter 0, and no second walker alarm.
-  AlarmLogic logic({}, kSpec, "robust");
-  logic.update(seen(0.0, 0.0, 0.0f, false), 0);
-  logic.update(seen(0.0, 0.0, 0.0f, false), 1);
+  AlarmLogic logic = twoFiltersStarted();
   int alarms = 0;
   for (double t = 0.0; t <= 1.0; t += 1.0 / 15.0)  // the walker, crossing at 1.1 m/s
     alarms +=
@@ -369,9 +369,7 @@ TEST(AlarmLogic, ASightingOnARememberedSpotIsThatObjectWhateverIsFollowedBesideI
   // "Followed by another just now at the same azimuth" made that the walker
   // and moved the walker's memory onto the suitcase; found again elsewhere a
   // few seconds later, the walker alarmed a second time.
-  AlarmLogic logic({}, kSpec, "robust");
-  logic.update(seen(0.0, 0.0, 0.0f, false), 0);
-  logic.update(seen(0.0, 0.0, 0.0f, false), 1);
+  AlarmLogic logic = twoFiltersStarted();
   int alarms = 0;
   for (double t = 0.0; t <= 0.8; t += 1.0 / 15.0)  // the suitcase, az 172.4
     alarms += logic.update(placed(1.0 + t, 2.0, 344.8f, 3.57, 0.25), 1) ? 1 : 0;
@@ -400,9 +398,7 @@ TEST(AlarmLogic, TwoFiltersTakingUpOneBlobDoNotHideItsMemoryFromEachOther) {
   // was last seen, 1.8 s before; each one's candidate, on the same blob, was a hair nearer
   // to the walker's memory than the other's sighting, so neither was the
   // walker and it alarmed twice.
-  AlarmLogic logic({}, kSpec, "robust");
-  logic.update(seen(0.0, 0.0, 0.0f, false), 0);
-  logic.update(seen(0.0, 0.0, 0.0f, false), 1);
+  AlarmLogic logic = twoFiltersStarted();
   int alarms = 0;
   for (double t = 0.0; t <= 1.0; t += 1.0 / 15.0)  // the walker, crossing at 1.1 m/s
     alarms += logic.update(placed(1.0 + t, 2.0, 700.0f, 6.1 + 1.1 * t, -0.13), 0) ? 1 : 0;
@@ -488,9 +484,7 @@ TEST(AlarmLogic, AWalkingSightingIsNotHiddenByAnotherFiltersCandidate) {
   // Lab seed 1: the walker lost at 4.4 m and found again 2.9 s later, 2.6 m
   // on; the other filter's candidate on the suitcase, its foot jumping
   // (unsure), lay nearer to the walker's memory and hid it: a second alarm.
-  AlarmLogic logic({}, kSpec, "robust");
-  logic.update(seen(0.0, 0.0, 0.0f, false), 0);
-  logic.update(seen(0.0, 0.0, 0.0f, false), 1);
+  AlarmLogic logic = twoFiltersStarted();
   int alarms = 0;
   for (double t = 117.0; t <= 119.0; t += 1.0 / 15.0)
     alarms += logic.update(placedAt(t, 3.5, 40.0f, 7.64, 0.28 - (119.0 - t)), 0) ? 1 : 0;

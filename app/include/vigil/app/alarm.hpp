@@ -78,9 +78,11 @@ struct AlarmParams {
   // jumps by several as its segmentation changes: lab seed 4's suitcase, 5 m
   // to the side, from 4.87 m to 6.30 m (29 %) within its half second as a
   // candidate, so 0.2 judged it a walker and it alarmed again when seen
-  // still. Measured with 0.3: the other 17 patrols of seeds 1-6 alarm as
-  // with 0.2; of the 30 anomaly-free ones (seeds 1-10, each world) only lab
-  // seed 5 alarms, on a bookshelf's foot, as with 0.2.
+  // still. Measured with 0.3 (before the robust seeds where the references
+  // agree): the other 17 patrols of seeds 1-6 alarm as with 0.2; of the 30
+  // anomaly-free ones (seeds 1-10, each world) only lab seed 5 alarms, on a
+  // bookshelf's foot, as with 0.2. (Since those seeds lab seed 4's suitcase
+  // alarms twice again: a foot that also moves 0.13 m across the view.)
   double range_error_fraction = 0.3;
   double walking_speed_mps = 1.5;
   // A candidate whose foot moved faster than this on average is a walker:
@@ -236,6 +238,13 @@ class AlarmLogic {
   // slid onto another blob within max_step_deg (lab seed 1: from the walker
   // onto the suitcase 2.5 m nearer, and the walker's memory went with it).
   bool jumped(const Remembered& before, const Remembered& seen) const;
+  // Where the robot was when it saw `seen`: its foot less its range along
+  // its bearing.
+  struct RobotPosition {
+    double x_m = 0.0;
+    double y_m = 0.0;
+  };
+  static RobotPosition robotAt(const Remembered& seen);
   // A sighting not grounded of a placed object: it keeps its place, seen in
   // a new direction and time.
   static void seenInPlace(Remembered& o, const Remembered& seen);
