@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstring>
+#include <limits>
 
 namespace vigil::app {
 
@@ -30,31 +31,53 @@ double footRange(double foot_elevation_deg, const AlarmParams& params) {
   return std::min(params.camera_height_m / std::tan(below), params.max_range_m);
 }
 
-float footRow(const cv::Mat& mask, const dsp::TrackEstimate& estimate, int window) {
+namespace {
+
+// The last row of the blob under the estimate going from the estimate's row
+// by `step` (+1 down, -1 up) within its `window` columns (azimuth wraps),
+// across gaps of up to max_gap_rows; -1 when there is none.
+int blobEndRow(const cv::Mat& mask, const dsp::TrackEstimate& estimate, int window, int step,
+               int max_gap_rows) {
   CV_Assert(mask.type() == CV_8UC1 && !mask.empty());
   const int w = mask.cols;
-  const int half = window / 2;
-  const int x0 = static_cast<int>(std::lround(estimate.x_px)) - half;
+  const int x0 = static_cast<int>(std::lround(estimate.x_px)) - window / 2;
   auto rowHas = [&](int row) {
     const std::uint8_t* p = mask.ptr<std::uint8_t>(row);
     for (int i = 0; i < window; ++i)
       if (p[((x0 + i) % w + w) % w] != 0) return true;
     return false;
   };
-  // Down from the estimate while the blob goes on (gaps of up to 2 rows: the
-  // opening leaves holes in a foot), the lowest row found is the foot.
-  constexpr int kMaxGapRows = 2;
-  int foot = -1;
+  int end = -1;
   int gap = 0;
-  for (int row = std::clamp(static_cast<int>(estimate.y_px), 0, mask.rows - 1); row < mask.rows; ++row) {
+  for (int row = std::clamp(static_cast<int>(estimate.y_px), 0, mask.rows - 1); row >= 0 && row < mask.rows;
+       row += step) {
     if (rowHas(row)) {
-      foot = row;
+      end = row;
       gap = 0;
-    } else if (foot >= 0 && ++gap > kMaxGapRows) {
+    } else if (end >= 0 && ++gap > max_gap_rows) {
       break;
     }
   }
+  return end;
+}
+
+}  // namespace
+
+float footRow(const cv::Mat& mask, const dsp::TrackEstimate& estimate, int window) {
+  // The opening leaves holes of up to 2 rows in a foot.
+  const int foot = blobEndRow(mask, estimate, window, +1, 2);
   return foot < 0 ? estimate.y_px : static_cast<float>(foot) + 0.5f;
+}
+
+float topRow(const cv::Mat& mask, const dsp::TrackEstimate& estimate, int window) {
+  const int top = blobEndRow(mask, estimate, window, -1, 4);
+  return top < 0 ? estimate.y_px : static_cast<float>(top) - 0.5f;
+}
+
+double objectHeight(double top_elevation_deg, double range_m, const AlarmParams& params) {
+  if (!(range_m < params.max_range_m)) return std::numeric_limits<double>::quiet_NaN();
+  constexpr double kPi = 3.14159265358979323846;
+  return params.camera_height_m + range_m * std::tan(top_elevation_deg * kPi / 180.0);
 }
 
 void clearBlobColumns(cv::Mat& mask, const dsp::TrackEstimate& estimate, int window, int max_columns) {
@@ -109,7 +132,25 @@ AlarmLogic::Remembered AlarmLogic::sighting(const TrackObservation& obs, double 
   r.y_m = obs.y_m;
   r.range_m = obs.range_m;
   r.bearing_rad = obs.bearing_rad;
+  if (obs.has_position && r.grounded && !std::isnan(obs.height_m))
+    r.stature = obs.height_m >= params_.person_min_height_m ? Stature::kTall : Stature::kShort;
   return r;
+}
+
+void AlarmLogic::StatureVotes::add(Stature s) {
+  tall += s == Stature::kTall ? 1 : 0;
+  short_ += s == Stature::kShort ? 1 : 0;
+}
+
+AlarmLogic::Stature AlarmLogic::StatureVotes::verdict() const {
+  if (tall == 0 && short_ == 0) return Stature::kUnknown;
+  return tall >= short_ ? Stature::kTall : Stature::kShort;
+}
+
+AlarmLogic::Stature AlarmLogic::merged(Stature a, Stature b) {
+  if (a == Stature::kTall || b == Stature::kTall) return Stature::kTall;
+  if (a == Stature::kShort || b == Stature::kShort) return Stature::kShort;
+  return Stature::kUnknown;
 }
 
 double AlarmLogic::footSpeedMps(const TrackStart& from, const Remembered& seen) {
@@ -118,10 +159,15 @@ double AlarmLogic::footSpeedMps(const TrackStart& from, const Remembered& seen) 
   return std::hypot(seen.x_m - from.x_m, seen.y_m - from.y_m) / dt_s;
 }
 
-AlarmLogic::Motion AlarmLogic::motionOf(const TrackStart& from, const Remembered& seen) const {
+AlarmLogic::Motion AlarmLogic::motionOf(const TrackStart& from, const Remembered& seen,
+                                        Stature stature) const {
   if (seen.has_position && !seen.grounded) return Motion::kUnsure;  // no foot: no telling
   if (footSpeedMps(from, seen) <= params_.moving_speed_mps) return Motion::kStill;
-  if (apparentSpeedMps(from, seen) > params_.moving_speed_mps) return Motion::kWalking;
+  // Shorter than a person it does not walk: its foot moved as its blob was
+  // segmented (lab seed 4: the suitcase's foot 6.3 -> 4.9 m and 0.13 m
+  // across the view in its half second as a candidate, a walker by its foot).
+  if (stature != Stature::kShort && apparentSpeedMps(from, seen) > params_.moving_speed_mps)
+    return Motion::kWalking;
   return Motion::kUnsure;  // it moved no more than the range error explains
 }
 
@@ -260,7 +306,11 @@ std::optional<double> AlarmLogic::slackTo(const Remembered& o, const Remembered&
   double allowed = params_.same_place_m + params_.range_error_fraction * std::max(seen.range_m, o.range_m);
   const bool one_walks = o.motion == Motion::kWalking || motion == Motion::kWalking;
   const bool one_still = o.motion == Motion::kStill || motion == Motion::kStill;
-  if (!one_still || (o.motion == Motion::kWalking && gap_s <= kWalkerStopsS)) {
+  // Two of a person's height are one who walks and stops, however long
+  // between (vigil demo: the walker standing at its path's end, 25 s after
+  // it was last seen walking, alarmed again).
+  const bool both_people = o.stature == Stature::kTall && seen.stature == Stature::kTall;
+  if (!one_still || both_people || (o.motion == Motion::kWalking && gap_s <= kWalkerStopsS)) {
     allowed += params_.walking_speed_mps * gap_s;  // it may have walked there
   } else if (one_walks) {
     return std::nullopt;  // a walker is not the suitcase it walks past, nor the other way round
@@ -284,7 +334,8 @@ bool AlarmLogic::claimedByAnotherCandidate(std::size_t index, const Remembered& 
     if (!other.has_position || seen.stamp_ns - other.stamp_ns > kJustNowNs) continue;
     if (std::hypot(other.x_m - seen.x_m, other.y_m - seen.y_m) <= kSameSpotM) continue;
     if (onTheSpotOf(other, index)) continue;
-    const std::optional<double> other_slack = slackTo(object, other, motionOf(f.candidate.first, other));
+    const std::optional<double> other_slack =
+        slackTo(object, other, motionOf(f.candidate.first, other, other.stature));
     if (other_slack && *other_slack > slack) return true;
   }
   return false;
@@ -325,7 +376,7 @@ AlarmEvent AlarmLogic::remember(const Remembered& seen, Motion motion, const Tra
     for (Follower& f : followers_)
       if (f.following == slot) f.following.reset();
   }
-  objects_[slot] = seen;
+  objects_[slot] = seen;  // with its candidate's stature
   objects_[slot].motion = motion;
   follower.following = slot;
   AlarmEvent e;
@@ -366,10 +417,13 @@ std::optional<AlarmEvent> AlarmLogic::update(const TrackObservation& obs, int ta
         seenInPlace(o, held);
         return std::nullopt;
       }
+      f.following_stature.add(held.stature);
+      const Stature stature = merged(o.stature, f.following_stature.verdict());
       const Motion motion =
-          motionOf(f.following_since, held) == Motion::kWalking ? Motion::kWalking : o.motion;
+          motionOf(f.following_since, held, stature) == Motion::kWalking ? Motion::kWalking : o.motion;
       o = held;
       o.motion = motion;
+      o.stature = stature;
       return std::nullopt;
     }
     f.following.reset();  // the filter jumped to another blob: judge it afresh
@@ -382,33 +436,41 @@ std::optional<AlarmEvent> AlarmLogic::update(const TrackObservation& obs, int ta
   if (!candidate.active) {
     candidate.active = true;
     candidate.first = here;
+    candidate.stature = {};
   }
+  candidate.stature.add(seen.stature);
   candidate.last = seen;
+  candidate.last.stature = candidate.stature.verdict();
+  const Remembered& judged = candidate.last;  // this sighting, with the candidate's stature
   const double followed_s = static_cast<double>(obs.stamp_ns - candidate.first.ns) / 1e9;
   if (followed_s < params_.alarm_after_s) return std::nullopt;
-  const Motion motion = motionOf(candidate.first, seen);
-  if (footSpeedMps(candidate.first, seen) > params_.implausible_speed_mps) {
+  const Motion motion = motionOf(candidate.first, judged, judged.stature);
+  if (footSpeedMps(candidate.first, judged) > params_.implausible_speed_mps) {
     candidate.first = here;  // not one object yet: follow it afresh
+    candidate.stature = {};
     return std::nullopt;
   }
   candidate.active = false;
   f.following_since = candidate.first;
-  if (auto near = findNear(seen, motion, f)) {
+  f.following_stature = candidate.stature;
+  if (auto near = findNear(judged, motion, f)) {
     f.following = near;
     Remembered& o = objects_[*near];
-    if (!seen.grounded && o.has_position) {
-      seenInPlace(o, seen);
+    if (!judged.grounded && o.has_position) {
+      seenInPlace(o, judged);
       return std::nullopt;
     }
     // Walking once is a walker; else a still sighting settles an unsure one.
     const Motion was = o.motion;
-    o = seen;
+    const Stature stature = merged(o.stature, judged.stature);
+    o = judged;
+    o.stature = stature;
     o.motion = (was == Motion::kWalking || motion == Motion::kWalking) ? Motion::kWalking
                : (was == Motion::kStill || motion == Motion::kStill)   ? Motion::kStill
                                                                        : Motion::kUnsure;
     return std::nullopt;
   }
-  return remember(seen, motion, obs, f);
+  return remember(judged, motion, obs, f);
 }
 
 }  // namespace vigil::app

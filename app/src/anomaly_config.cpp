@@ -146,10 +146,11 @@ void readGate(Reader& rd, const toml::table& t, dsp::TrackGateParams& p) {
 }
 
 void readAlarm(Reader& rd, const toml::table& t, AlarmParams& p) {
-  rd.checkKeys(t, "alarm",
-               {"same_object_azimuth_deg", "same_object_route_m", "same_object_gap_s", "max_step_deg",
-                "camera_height_m", "max_range_m", "same_place_m", "range_error_fraction", "walking_speed_mps",
-                "moving_speed_mps", "implausible_speed_mps", "alarm_after_s", "settle_m"});
+  rd.checkKeys(
+      t, "alarm",
+      {"same_object_azimuth_deg", "same_object_route_m", "same_object_gap_s", "max_step_deg",
+       "camera_height_m", "max_range_m", "same_place_m", "range_error_fraction", "walking_speed_mps",
+       "moving_speed_mps", "implausible_speed_mps", "alarm_after_s", "settle_m", "person_min_height_m"});
   p.same_object_azimuth_deg = rd.number(t, "alarm", "same_object_azimuth_deg", p.same_object_azimuth_deg);
   p.same_object_route_m = rd.number(t, "alarm", "same_object_route_m", p.same_object_route_m);
   p.same_object_gap_s = rd.number(t, "alarm", "same_object_gap_s", p.same_object_gap_s);
@@ -167,6 +168,7 @@ void readAlarm(Reader& rd, const toml::table& t, AlarmParams& p) {
             "'alarm.implausible_speed_mps' must be above 'alarm.moving_speed_mps'");
   p.alarm_after_s = rd.numberIn(t, "alarm", "alarm_after_s", p.alarm_after_s, 0.0, 10.0);
   p.settle_m = rd.numberIn(t, "alarm", "settle_m", p.settle_m, 0.0, 100.0);
+  p.person_min_height_m = rd.numberIn(t, "alarm", "person_min_height_m", p.person_min_height_m, 0.0, 5.0);
 }
 
 }  // namespace

@@ -736,6 +736,8 @@ void Firmware::anomaly(std::int64_t now_ns) {
       observation.bearing_rad = bearing;
       observation.x_m = in.x_m + range * std::cos(bearing);
       observation.y_m = in.y_m + range * std::sin(bearing);
+      observation.height_m =
+          objectHeight(anomaly_spec_.elevationDeg(topRow(mask, estimate, window)), range, ap);
     }
     if (const auto alarm = alarm_logic_->update(observation, static_cast<int>(k))) {
       if (!queueAlarm(*alarm, target.tracker)) ++alarms_dropped_;  // it still fires, its snapshot is lost

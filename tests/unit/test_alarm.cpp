@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <limits>
 
 #include <opencv2/core.hpp>
 
@@ -177,13 +178,18 @@ TEST(AlarmLogic, NoAlarmBeforeTheRobotHasSettledOnTheRoute) {
   EXPECT_TRUE(alarmed);
 }
 
-// Follows one object for `seconds` from t0, moving from (x0, y0) at (vx, vy).
+constexpr double kUnknownHeight = std::numeric_limits<double>::quiet_NaN();
+
+// Follows one object for `seconds` from t0, moving from (x0, y0) at (vx, vy),
+// its top `height_m` above the floor.
 int follow(AlarmLogic& logic, double t0, double seconds, float x_px, double x0, double y0, double vx,
-           double vy, double route0 = 5.0) {
+           double vy, double route0 = 5.0, double height_m = kUnknownHeight) {
   int alarms = 0;
-  for (double t = 0.0; t <= seconds + 1e-9; t += 1.0 / 15.0)
-    alarms +=
-        logic.update(placed(t0 + t, route0 + 0.25 * t, x_px, x0 + vx * t, y0 + vy * t)).has_value() ? 1 : 0;
+  for (double t = 0.0; t <= seconds + 1e-9; t += 1.0 / 15.0) {
+    TrackObservation o = placed(t0 + t, route0 + 0.25 * t, x_px, x0 + vx * t, y0 + vy * t);
+    o.height_m = height_m;
+    alarms += logic.update(o).has_value() ? 1 : 0;
+  }
   logic.update(seen(t0 + seconds + 0.1, route0, x_px, false));
   return alarms;
 }
@@ -239,6 +245,53 @@ TEST(AlarmLogic, AFarStillObjectWhoseFootJumpsARowBandIsNotAWalker) {
     alarms += logic.update(placed(24.0 + t, 6.0 + 0.25 * t, 200.0f, 5.0, 5.0, 5.1)) ? 1 : 0;
   EXPECT_EQ(alarms, 1);
   EXPECT_EQ(logic.alarmsRaised(), 1u);
+}
+
+TEST(AlarmLogic, AnObjectShorterThanAPersonDoesNotWalk) {
+  // Lab seed 4: the suitcase 5 m to the side; over its half second as a
+  // candidate its foot jumped from 6.30 m to 4.87 m along the line of sight
+  // (within the range error) and 0.14 m across the view: 0.26 m/s, a walker
+  // by its foot, and seen still on its spot 4 s later it alarmed again. Its
+  // top 0.5 m above the floor, it is no walker.
+  for (const double height : {kUnknownHeight, 0.5}) {
+    AlarmLogic logic({}, kSpec, "robust");
+    logic.update(seen(0.0, 0.0, 0.0f, false));
+    for (double t = 0.0; t <= 0.6; t += 1.0 / 15.0) {
+      const double range = t < 0.3 ? 6.30 : 4.87;
+      TrackObservation o = placed(20.0 + t, 5.0 + 0.25 * t, 180.0f, 5.0 + 0.26 * t, range, range);
+      o.height_m = height;
+      logic.update(o);
+    }
+    logic.update(seen(20.8, 5.2, 180.0f, false));
+    EXPECT_EQ(logic.alarmsRaised(), 1u);
+    for (double t = 0.0; t <= 1.0; t += 1.0 / 15.0) {
+      TrackObservation o = placed(24.0 + t, 6.0 + 0.25 * t, 200.0f, 5.0, 5.6, 5.7);
+      o.height_m = height;
+      logic.update(o);
+    }
+    EXPECT_EQ(logic.alarmsRaised(), std::isnan(height) ? 2u : 1u) << "height " << height;
+  }
+}
+
+TEST(AlarmLogic, APersonStandingLongAfterItWalkedIsTheWalker) {
+  // vigil demo: the walker alarmed at 7.5 m along the route; 25 s after it
+  // was last seen it stood turning at its path's end, 1 m from there, its
+  // foot still: without its height a new still object, a second alarm.
+  for (const double height : {kUnknownHeight, 1.8}) {
+    AlarmLogic logic({}, kSpec, "robust");
+    logic.update(seen(0.0, 0.0, 0.0f, false));
+    EXPECT_EQ(follow(logic, 0.0, 2.0, 100.0f, 0.0, 8.0, 1.1, 0.0, 5.0, height), 1);
+    EXPECT_EQ(follow(logic, 27.0, 1.0, 140.0f, 3.0, 8.6, 0.05, 0.0, 9.0, height), std::isnan(height) ? 1 : 0)
+        << "height " << height;
+  }
+  // A suitcase there, as short as one: still, so not the walker.
+  AlarmLogic logic({}, kSpec, "robust");
+  logic.update(seen(0.0, 0.0, 0.0f, false));
+  EXPECT_EQ(follow(logic, 0.0, 2.0, 100.0f, 0.0, 8.0, 1.1, 0.0, 5.0, 1.8), 1);
+  EXPECT_EQ(follow(logic, 27.0, 1.0, 140.0f, 3.0, 8.6, 0.0, 0.0, 9.0, 0.6), 1);
+  // And it walks on from where it stood: the walker still.
+  EXPECT_EQ(follow(logic, 29.0, 1.0, 150.0f, 3.5, 8.6, 1.1, 0.0, 9.5, 1.8), 0);
+  EXPECT_EQ(logic.alarmsRaised(), 2u);
 }
 
 TEST(AlarmLogic, AWalkerComingStraightAtTheRobotIsAWalker) {
@@ -556,6 +609,35 @@ TEST(AlarmLogic, FootRowIsTheLowestRowOfTheBlobUnderTheEstimate) {
   // Nothing at or below the estimate: its own row.
   e.y_px = 100.0f;
   EXPECT_FLOAT_EQ(footRow(mask, e, 25), 100.0f);
+}
+
+TEST(AlarmLogic, TopRowIsTheHighestRowOfTheBlobUnderTheEstimate) {
+  cv::Mat mask = cv::Mat::zeros(128, 720, CV_8UC1);
+  mask(cv::Rect(100, 40, 20, 50)).setTo(255);  // rows 40..89: the body
+  mask(cv::Rect(100, 31, 20, 5)).setTo(255);   // a 4-row gap (the neck), then the head 31..35
+  mask(cv::Rect(100, 10, 20, 5)).setTo(255);   // another blob further up, beyond the gap
+  dsp::TrackEstimate e;
+  e.x_px = 110.0f;
+  e.y_px = 60.0f;
+  EXPECT_FLOAT_EQ(topRow(mask, e, 25), 30.5f);
+  // Across the seam.
+  mask.setTo(0);
+  mask(cv::Rect(710, 30, 10, 20)).setTo(255);
+  mask(cv::Rect(0, 20, 10, 30)).setTo(255);
+  e.x_px = 2.0f;
+  e.y_px = 35.0f;
+  EXPECT_FLOAT_EQ(topRow(mask, e, 25), 19.5f);
+  // Nothing at or above the estimate: its own row.
+  e.y_px = 10.0f;
+  EXPECT_FLOAT_EQ(topRow(mask, e, 25), 10.0f);
+}
+
+TEST(AlarmLogic, ObjectHeightFromTheFootsRange) {
+  const AlarmParams p;  // camera 1.30 m up, range cap 12 m
+  EXPECT_NEAR(objectHeight(0.0, 3.0, p), 1.30, 1e-12);
+  EXPECT_NEAR(objectHeight(-45.0, 1.0, p), 0.30, 1e-12);
+  EXPECT_NEAR(objectHeight(45.0, 0.5, p), 1.80, 1e-12);
+  EXPECT_TRUE(std::isnan(objectHeight(5.0, 12.0, p)));  // the foot at the cap placed nothing
 }
 
 TEST(AlarmSnapshot, LiveWithMaskBesideTheReference) {

@@ -97,6 +97,16 @@ TEST(AnomalyConfig, ShippedFileEqualsTheBuiltInDefaults) {
   EXPECT_DOUBLE_EQ(r->alarm.same_object_route_m, d.alarm.same_object_route_m);
   EXPECT_DOUBLE_EQ(r->alarm.max_step_deg, d.alarm.max_step_deg);
   EXPECT_DOUBLE_EQ(r->alarm.same_object_gap_s, d.alarm.same_object_gap_s);
+  EXPECT_DOUBLE_EQ(r->alarm.camera_height_m, d.alarm.camera_height_m);
+  EXPECT_DOUBLE_EQ(r->alarm.max_range_m, d.alarm.max_range_m);
+  EXPECT_DOUBLE_EQ(r->alarm.same_place_m, d.alarm.same_place_m);
+  EXPECT_DOUBLE_EQ(r->alarm.range_error_fraction, d.alarm.range_error_fraction);
+  EXPECT_DOUBLE_EQ(r->alarm.walking_speed_mps, d.alarm.walking_speed_mps);
+  EXPECT_DOUBLE_EQ(r->alarm.moving_speed_mps, d.alarm.moving_speed_mps);
+  EXPECT_DOUBLE_EQ(r->alarm.implausible_speed_mps, d.alarm.implausible_speed_mps);
+  EXPECT_DOUBLE_EQ(r->alarm.alarm_after_s, d.alarm.alarm_after_s);
+  EXPECT_DOUBLE_EQ(r->alarm.settle_m, d.alarm.settle_m);
+  EXPECT_DOUBLE_EQ(r->alarm.person_min_height_m, d.alarm.person_min_height_m);
 }
 
 TEST(AnomalyConfig, EmptyFileGivesTheDefaults) {

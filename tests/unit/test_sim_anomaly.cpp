@@ -146,6 +146,23 @@ TEST_F(SimAnomaly, LabAlarmsOnlyOnTheScenarioObjects) {
   EXPECT_LE(*s.tracking_error_px, 10.0);
 }
 
+TEST_F(SimAnomaly, DemoAlarmsOnceOnEachObject) {
+  // vigil demo's patrol (the office, seed 1, put down 25 cm off the route and
+  // turned 8 deg): the walker stands turning at its path's end 25 s after it
+  // was last seen walking, its foot still; judged by its foot alone that was
+  // a new object and the person alarmed twice. Its height tells (app/alarm.hpp).
+  SimOptions opt = world("office", 1);
+  opt.suitcase = opt.person = true;
+  opt.lateral_offset_m = 0.25;
+  opt.heading_offset_deg = 8.0;
+  opt.out_dir = vigil::test::scratchDir("sim_anomaly_demo");
+  const SimSummary s = run(opt, "demo");
+  EXPECT_TRUE(s.completed);
+  EXPECT_EQ(s.person_alarms, 1);
+  EXPECT_EQ(s.suitcase_alarms, 1);
+  EXPECT_EQ(s.false_alarms, 0);
+}
+
 void expectNoAlarms(const char* name, std::uint64_t seed) {
   SimOptions opt = world(name, seed);
   opt.score_every = 1000;  // nothing to score; saves the truth renders

@@ -30,6 +30,10 @@
 //   - otherwise it is new: remembered, and it alarms.
 // Followed on after that, an object whose foot is seen to walk (the same
 // test over the longer time) is a walker from then on.
+// The blob's top, with the foot's range, gives its height: one at least
+// person_min_height_m tall is a person, one shorter does not walk (what its
+// foot does is its segmentation: unsure at most), and two sightings of a
+// person may be one walker that stopped however long ago (within a walk).
 // A track that jumps more than max_step_deg per frame while confirmed, or
 // whose foot moves more than the range error and a walk allow, has moved to
 // another blob and is judged afresh; a foot suddenly much farther is hidden
@@ -42,6 +46,7 @@
 // same_object_route_m of route, or seen within same_object_gap_s.
 #include <array>
 #include <cstdint>
+#include <limits>
 #include <optional>
 #include <string_view>
 
@@ -82,7 +87,8 @@ struct AlarmParams {
   // agree): the other 17 patrols of seeds 1-6 alarm as with 0.2; of the 30
   // anomaly-free ones (seeds 1-10, each world) only lab seed 5 alarms, on a
   // bookshelf's foot, as with 0.2. (Since those seeds lab seed 4's suitcase
-  // alarms twice again: a foot that also moves 0.13 m across the view.)
+  // foot also moves 0.13 m across the view: its height tells it does not
+  // walk, person_min_height_m.)
   double range_error_fraction = 0.3;
   double walking_speed_mps = 1.5;
   // A candidate whose foot moved faster than this on average is a walker:
@@ -107,6 +113,16 @@ struct AlarmParams {
   // where the references agree, lab seeds 5 and 6 without anomalies alarmed
   // on a bookshelf's edge 1 m to the right at 1.29 and 1.73 m (none at 2).
   double settle_m = 2.0;
+  // A blob whose top stands at least this high above its foot's place on
+  // the floor is a person (see the header comment). Measured over the first
+  // filter's sightings on each object (vigil sim --anomalies all: office and
+  // corridor seed 1, lab seed 4): the walker 1.65-1.71 m at the 5th
+  // percentile, median 1.76 m; the suitcase median 0.40-0.80 m, at most
+  // 0.92 m but for one of the lab's 7 (1.73 m); in vigil demo the walker
+  // 1.74-1.85 m in every frame before its two alarms. The camera is at
+  // 1.30 m: a person's top is above the horizon at any range, a suitcase's
+  // below it. A candidate's stature is what most of its sightings show.
+  double person_min_height_m = 1.2;
 };
 
 // One alarm (plain data, for the event log, the snapshot and telemetry).
@@ -144,6 +160,9 @@ struct TrackObservation {
   double y_m = 0.0;
   double range_m = 0.0;
   double bearing_rad = 0.0;  // from the robot to it, in that frame
+  // How high the blob's top stands above its foot's place (objectHeight());
+  // NaN when not known (no position, or the foot at the range cap).
+  double height_m = std::numeric_limits<double>::quiet_NaN();
 };
 
 // Range along the floor to a foot seen at `foot_elevation_deg` (below the
@@ -156,6 +175,18 @@ double footRange(double foot_elevation_deg, const AlarmParams& params);
 // (azimuth wraps) while the blob goes on. The estimate's own row when the
 // window holds no anomaly pixel at or below it.
 float footRow(const cv::Mat& mask, const dsp::TrackEstimate& estimate, int window);
+
+// The row (fractional, pixel edge) of the highest anomaly pixel of the blob
+// under the estimate: up from the estimate within its `window` columns while
+// the blob goes on (gaps of up to 4 rows: the opening cuts a walker at the
+// neck and the waist). The estimate's own row when the window holds no
+// anomaly pixel at or above it.
+float topRow(const cv::Mat& mask, const dsp::TrackEstimate& estimate, int window);
+
+// Height above the floor of a blob's top seen at `top_elevation_deg`, the
+// blob standing at `range_m` (its foot's footRange()); NaN when the range is
+// at the cap (max_range_m: the foot placed nothing).
+double objectHeight(double top_elevation_deg, double range_m, const AlarmParams& params);
 
 // Clears the columns of the blob under the estimate, for the next target's
 // filter: the estimate's `window` columns and, on either side, each next
@@ -181,6 +212,18 @@ class AlarmLogic {
 
  private:
   enum class Motion : std::uint8_t { kStill, kUnsure, kWalking };
+  // Taller than person_min_height_m or not; unknown without a placed foot.
+  enum class Stature : std::uint8_t { kUnknown, kShort, kTall };
+  // The stature most of a stretch of sightings showed.
+  struct StatureVotes {
+    int tall = 0;
+    int short_ = 0;
+    void add(Stature s);
+    Stature verdict() const;
+  };
+  // What is known of one object from two judgements of it: a person once
+  // seen tall stays one (a walker's blob is cut short behind furniture).
+  static Stature merged(Stature a, Stature b);
   struct Remembered {
     double route_m = 0.0;
     double azimuth_deg = 0.0;
@@ -188,7 +231,8 @@ class AlarmLogic {
     bool has_position = false;
     bool grounded = true;  // its foot placed it on the floor (see sighting())
     Motion motion = Motion::kStill;
-    double x_m = 0.0;  // last seen here
+    Stature stature = Stature::kUnknown;  // of a sighting: its candidate's verdict so far
+    double x_m = 0.0;                     // last seen here
     double y_m = 0.0;
     double range_m = 0.0;
     double bearing_rad = 0.0;
@@ -205,6 +249,7 @@ class AlarmLogic {
     bool active = false;
     TrackStart first;
     Remembered last;
+    StatureVotes stature;
   };
   // The foot's average speed from `from` to `seen`, counting along the line
   // of sight only what exceeds the range error (range_error_fraction): the
@@ -212,7 +257,8 @@ class AlarmLogic {
   // object towards or away from the robot, never across its view.
   double apparentSpeedMps(const TrackStart& from, const Remembered& seen) const;
   static double footSpeedMps(const TrackStart& from, const Remembered& seen);  // plain average speed
-  Motion motionOf(const TrackStart& from, const Remembered& seen) const;
+  // How the foot moved from `from` to `seen`; shorter than a person, at most unsure.
+  Motion motionOf(const TrackStart& from, const Remembered& seen, Stature stature) const;
   static constexpr std::size_t kMaxObjects = 64;
 
   Remembered sighting(const TrackObservation& obs, double azimuth_deg) const;
@@ -222,6 +268,7 @@ class AlarmLogic {
   struct Follower {
     std::optional<std::size_t> following;  // the object the confirmed track is
     TrackStart following_since;            // where following it began
+    StatureVotes following_stature;        // since then
     Candidate candidate;
   };
   std::optional<std::size_t> findNear(const Remembered& seen, Motion motion, const Follower& asking) const;
