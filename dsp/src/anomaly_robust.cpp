@@ -809,7 +809,7 @@ void RobustStereoDetector::estimateGain() {
   }
 }
 
-void RobustStereoDetector::changeAgainst(const cv::Mat& live, const cv::Mat& reference, cv::Mat& change) {
+void RobustStereoDetector::changeAgainst(const cv::Mat& live, const cv::Mat& reference, cv::Mat* change_out) {
   normalise(reference, planes_ref_, grey_ref_, z_ref_, z8_ref_, contrast_ref_);
 
   // Reference as the left image (docs/algorithms.md §6): d per reference
@@ -854,6 +854,8 @@ void RobustStereoDetector::changeAgainst(const cv::Mat& live, const cv::Mat& ref
     scorePairs<1>(planes_ref_);
   }
   boxMean(pair_score_, params_.score_window, column_sum_, score_);
+  if (change_out == nullptr) return;  // the score alone (the references' disagreement)
+  cv::Mat& change = *change_out;
   change.create(live.size(), CV_8UC1);
   if (!hysteresis()) {
     cv::compare(score_, 1.0, change, cv::CMP_GT);
@@ -899,6 +901,9 @@ void RobustStereoDetector::clean(const cv::Mat& combined, const cv::Mat& disagre
   const int h = mask.rows;
   std::uint8_t* m = mask.data;
   CV_Assert(mask.isContinuous());
+  // A blob across the seam is one blob (the panorama wraps in azimuth): cut
+  // there, each part needed its own seeds.
+  const bool wrap_blobs = params_.azimuth_wrap && w >= 3;
   for (int start = 0; start < w * h; ++start) {
     if (m[start] != 255) continue;
     blob_stack_.clear();
@@ -915,8 +920,12 @@ void RobustStereoDetector::clean(const cv::Mat& combined, const cv::Mat& disagre
         const int qy = py + dy;
         if (qy < 0 || qy >= h) continue;
         for (int dx = -1; dx <= 1; ++dx) {
-          const int qx = px + dx;
-          if (qx < 0 || qx >= w) continue;
+          int qx = px + dx;
+          if (wrap_blobs) {
+            qx = qx < 0 ? w - 1 : qx >= w ? 0 : qx;
+          } else if (qx < 0 || qx >= w) {
+            continue;
+          }
           const int q = qy * w + qx;
           if (m[q] != 255) continue;
           m[q] = 1;
@@ -961,7 +970,7 @@ void RobustStereoDetector::clean(const cv::Mat& combined, const cv::Mat& disagre
 
 void RobustStereoDetector::detect(const cv::Mat& live, const cv::Mat& reference, cv::Mat& mask) {
   prepare(live, reference);
-  changeAgainst(live, reference, change_);
+  changeAgainst(live, reference, &change_);
   if (colourSeeds()) colour_score_.copyTo(combined_colour_);
   clean(score_, cv::Mat(), mask);
 }
@@ -977,7 +986,7 @@ void RobustStereoDetector::referenceDisagreement(const cv::Mat& reference, const
   // of what differs between the two taught views.
   prepare(other_reference, reference);
   reuse_gain_ = false;
-  changeAgainst(other_reference, reference, change_other_);
+  changeAgainst(other_reference, reference, nullptr);  // its score only
   const auto threshold = static_cast<float>(params_.agreement_threshold);
   agreement_tmp_.create(reference.size(), CV_8UC1);
   for (int y = 0; y < reference.rows; ++y) {
@@ -1001,7 +1010,7 @@ void RobustStereoDetector::detectBracketedGiven(const cv::Mat& live, const cv::M
   CV_Assert(disagreement.empty() || (disagreement.type() == CV_8UC1 && disagreement.size() == live.size()));
   prepare(live, reference);
   reuse_gain_ = false;
-  changeAgainst(live, other_reference, change_other_);
+  changeAgainst(live, other_reference, &change_other_);
   // Both references were taught under the same light: the gain field of the
   // live frame against the first serves the second (it was 10 % of the
   // bracketed call's time).
@@ -1010,7 +1019,7 @@ void RobustStereoDetector::detectBracketedGiven(const cv::Mat& live, const cv::M
     score_.copyTo(combined_);  // same size and type: no allocation
     if (colourSeeds()) colour_score_.copyTo(combined_colour_);
   }
-  changeAgainst(live, reference, change_);  // last, so score() is against `reference`
+  changeAgainst(live, reference, &change_);  // last, so score() is against `reference`
   reuse_gain_ = false;
   // An anomaly differs from both references; what differs from one only is
   // that reference's misalignment or parallax.

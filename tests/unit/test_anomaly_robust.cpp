@@ -214,6 +214,26 @@ TEST(RobustAnomaly, SeedsOnlyWhereTheReferencesAgree) {
   EXPECT_GE(recall(mask, disagree), 0.5) << "without the agreement rule it is found";
 }
 
+TEST(RobustAnomaly, AnObjectAcrossTheSeamIsOneBlob) {
+  // The panorama's last column is next to its first: a small object there
+  // is found as it is anywhere else (cut at the border, each part fell
+  // short of the seeds: the lab's far walker, 6-7 px wide, crossing the
+  // seam; here 0 pixels flagged without the wrap).
+  const cv::Mat scene = texture({kW, kH}, 5, 1.5);
+  const cv::Mat other = roll(scene, 14);
+  const cv::Rect object(357, 44, 6, 10);
+  const cv::Mat live = withBox(roll(scene, 7), object, 95);
+  RobustStereoDetector detector = makeRobust();
+  cv::Mat middle, seam;
+  detector.detectBracketed(live, scene, other, middle);
+  ASSERT_GE(recall(middle, object), 0.8);
+  detector.detectBracketed(roll(live, 360), roll(scene, 360), roll(other, 360), seam);
+  std::printf("object of %d px: %d flagged in the middle, %d across the seam\n", object.area(),
+              cv::countNonZero(middle), cv::countNonZero(seam));
+  EXPECT_GE(cv::countNonZero(seam), cv::countNonZero(middle) * 8 / 10);
+  EXPECT_EQ(cv::countNonZero(seam(cv::Rect(20, 0, kW - 40, kH))), 0);
+}
+
 TEST(RobustAnomaly, GreyInputWorksToo) {
   RobustStereoDetector detector = makeRobust();
   cv::Mat grey;

@@ -309,8 +309,9 @@ class RobustStereoDetector final : public AnomalyDetector {
   template <int C>
   void scorePairs(const cv::Mat& reference_planes);
   void estimateGain();
-  // The change mask of live against one reference (before cleaning).
-  void changeAgainst(const cv::Mat& live, const cv::Mat& reference, cv::Mat& change);
+  // The score of live against one reference (score_) and, unless
+  // change_out is null, the change mask (before cleaning).
+  void changeAgainst(const cv::Mat& live, const cv::Mat& reference, cv::Mat* change_out);
   bool hysteresis() const { return params_.seed_threshold > 0.0; }
   bool colourSeeds() const {
     return hysteresis() && params_.colour_threshold > 0.0 && params_.colour_seed_threshold > 0.0;
