@@ -710,6 +710,7 @@ void Firmware::anomaly(std::int64_t now_ns) {
   st.route_distance_m = nav.distance_m;
   st.reference = matched;
   st.anomaly_pixels = cv::countNonZero(anomaly_mask_);
+  st.targets = static_cast<int>(targets_.size());
   const int window = params_.anomaly.tracker.window;
   std::optional<AlarmEvent> first_alarm;
   for (std::size_t k = 0; k < targets_.size(); ++k) {
@@ -721,6 +722,8 @@ void Firmware::anomaly(std::int64_t now_ns) {
       st.estimate = estimate;
       st.track_confirmed = target.gate.present();
     }
+    st.target_estimates[k] = estimate;
+    st.target_confirmed[k] = target.gate.present();
     TrackObservation observation{in.stamp_ns, in.sequence,           nav.distance_m,
                                  estimate,    target.gate.present(), target.gate.passes(estimate)};
     if (in.has_pose && observation.passing) {

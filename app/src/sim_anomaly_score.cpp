@@ -44,11 +44,11 @@ SimAnomalyScorer::SimAnomalyScorer(const drivers::sim::World& world, bool suitca
                                    dsp::PanoramaSpec spec, AnomalyScoreParams params)
     : world_(world), spec_(spec), params_(params) {
   if (suitcase) {
-    objects_.push_back({"suitcase", {}, {}, {}, {}, 0});
+    objects_.push_back({"suitcase", {}, {}, {}, {}, {}, 0});
     is_person_.push_back(false);
   }
   if (person) {
-    objects_.push_back({"person", {}, {}, {}, {}, 0});
+    objects_.push_back({"person", {}, {}, {}, {}, {}, 0});
     is_person_.push_back(true);
   }
 }
@@ -154,51 +154,91 @@ void SimAnomalyScorer::addFrame(double t_s, const drivers::sim::Pose2D& pose, co
     }
   }
 
-  std::optional<double> best_error;
-  int best_object = -1;
-  bool estimate_on_blob = false;
-  if (status.track_confirmed) {
+  // The truth blob nearest to an estimate (§5's tracking error: to its
+  // centroid, x wrapped in azimuth), and whether the estimate is on it.
+  struct Nearest {
+    std::optional<double> error;
+    int object = -1;
+    bool on_blob = false;
+  };
+  const auto nearestBlob = [&](const dsp::TrackEstimate& estimate) {
+    Nearest n;
     for (int b = 1; b < blobs; ++b) {
       if (stats_.at<int>(b, cv::CC_STAT_AREA) < params_.min_visible_pixels) continue;
-      // Tracking error (§5): the estimate against the nearest blob's
-      // centroid, x wrapped in azimuth.
-      const double dx = wrappedDx(status.estimate.x_px, centroids_.at<double>(b, 0));
-      const double error = std::hypot(dx, status.estimate.y_px - centroids_.at<double>(b, 1));
-      if (!best_error || error < *best_error) {
-        best_error = error;
-        best_object = blob_object_[static_cast<std::size_t>(b)];
+      const double dx = wrappedDx(estimate.x_px, centroids_.at<double>(b, 0));
+      const double error = std::hypot(dx, estimate.y_px - centroids_.at<double>(b, 1));
+      if (!n.error || error < *n.error) {
+        n.error = error;
+        n.object = blob_object_[static_cast<std::size_t>(b)];
         // "Locked": the estimate on the blob, give or take half a window.
         const cv::Rect box(stats_.at<int>(b, cv::CC_STAT_LEFT) - 12, stats_.at<int>(b, cv::CC_STAT_TOP) - 12,
                            stats_.at<int>(b, cv::CC_STAT_WIDTH) + 25,
                            stats_.at<int>(b, cv::CC_STAT_HEIGHT) + 25);
-        estimate_on_blob = box.contains(
-            cv::Point(static_cast<int>(status.estimate.x_px), static_cast<int>(status.estimate.y_px)));
+        n.on_blob = box.contains(cv::Point(static_cast<int>(estimate.x_px), static_cast<int>(estimate.y_px)));
       }
     }
-  }
-  row.nearest_object = best_object;
-  if (best_error) row.nearest_error_px = *best_error;
-  // The figure: while the track is on the person (its nearest truth
-  // blob is the person's), the distance to the person's centroid.
-  if (best_error && best_object >= 0 && best_object == person && person_area > 0.0) {
-    const double error =
-        std::hypot(wrappedDx(status.estimate.x_px, row.person_x), status.estimate.y_px - row.person_y);
-    person_error_sum_ += error;
-    ++person_error_n_;
+    return n;
+  };
+  const auto personError = [&](const dsp::TrackEstimate& estimate) {
+    return std::hypot(wrappedDx(estimate.x_px, row.person_x), estimate.y_px - row.person_y);
+  };
+
+  // The first filter's (the whole mask): the columns of tracking.csv.
+  const Nearest first = status.track_confirmed ? nearestBlob(status.estimate) : Nearest{};
+  row.nearest_object = first.object;
+  if (first.error) row.nearest_error_px = *first.error;
+  if (first.error && first.object >= 0 && first.object == person && person_area > 0.0) {
+    const double error = personError(status.estimate);
+    first_person_error_sum_ += error;
+    ++first_person_error_n_;
     row.person_error_px = error;
   }
+  if (first.object >= 0 && first.on_blob) {
+    Object& o = objects_[static_cast<std::size_t>(first.object)];
+    if (!o.first_lock_s && o.first_visible_s) o.first_lock_s = t_s - *o.first_visible_s;
+  }
+  // The figures: the track on each object, whichever filter holds
+  // it (each next filter follows what the ones before it do not). The
+  // person's error from the first confirmed filter on the person's blob
+  // (give or take half a window, as "locked"); a filter whose nearest truth
+  // blob is the person's but far off it follows something else (lab seed 5:
+  // 150-210 px off), counted apart. An object is locked once any confirmed
+  // filter is on it.
+  bool person_scored = false;
+  bool person_nearest = false;
+  // A status without the filters' list (targets 0) has the first alone.
+  const bool listed = status.targets > 0;
+  const int targets = listed ? std::min(status.targets, kMaxTrackTargets) : 1;
+  for (int k = 0; k < targets; ++k) {
+    const auto i = static_cast<std::size_t>(k);
+    const bool confirmed = listed ? status.target_confirmed[i] : status.track_confirmed;
+    const dsp::TrackEstimate& estimate = listed ? status.target_estimates[i] : status.estimate;
+    if (!confirmed) continue;
+    const Nearest n = k == 0 ? first : nearestBlob(estimate);
+    const bool near_person = n.error && n.object >= 0 && n.object == person && person_area > 0.0;
+    person_nearest = person_nearest || near_person;
+    if (!person_scored && near_person && n.on_blob) {
+      const double error = personError(estimate);
+      person_error_sum_ += error;
+      ++person_error_n_;
+      row.person_track_error_px = error;
+      row.person_track = k;
+      person_scored = true;
+    }
+    if (n.object >= 0 && n.on_blob) {
+      Object& o = objects_[static_cast<std::size_t>(n.object)];
+      if (!o.lock_s && o.first_visible_s) o.lock_s = t_s - *o.first_visible_s;
+    }
+  }
+  if (person_nearest && !person_scored) ++person_off_blob_frames_;
   rows_.push_back(row);
   if (!status.track_confirmed) return;
-  if (!best_error) {
+  if (!first.error) {
     ++confirmed_without_truth_;
     return;
   }
-  track_error_sum_ += *best_error;
+  track_error_sum_ += *first.error;
   ++track_error_n_;
-  if (best_object >= 0 && estimate_on_blob) {
-    Object& o = objects_[static_cast<std::size_t>(best_object)];
-    if (!o.lock_s && o.first_visible_s) o.lock_s = t_s - *o.first_visible_s;
-  }
 }
 
 void SimAnomalyScorer::addAlarm(const AlarmEvent& alarm, double t_s, const drivers::sim::Pose2D& pose) {
@@ -238,9 +278,20 @@ std::optional<double> SimAnomalyScorer::meanPersonErrorPx() const {
   return person_error_sum_ / person_error_n_;
 }
 
+std::optional<double> SimAnomalyScorer::firstFilterPersonErrorPx() const {
+  if (first_person_error_n_ == 0) return std::nullopt;
+  return first_person_error_sum_ / first_person_error_n_;
+}
+
 std::optional<double> SimAnomalyScorer::lockSeconds(std::string_view kind) const {
   for (const Object& o : objects_)
     if (o.kind == kind) return o.lock_s;
+  return std::nullopt;
+}
+
+std::optional<double> SimAnomalyScorer::firstFilterLockSeconds(std::string_view kind) const {
+  for (const Object& o : objects_)
+    if (o.kind == kind) return o.first_lock_s;
   return std::nullopt;
 }
 
@@ -248,7 +299,7 @@ void SimAnomalyScorer::writeFrameCsv(std::ostream& out) const {
   out << "t_s,confirmed,estimate_x,estimate_y,weight_share,window_pixels,mask_pixels,mask_on_truth,"
          "nearest_object,nearest_error_px,"
          "person_pixels,person_x,person_y,person_error_px,"
-         "person_detected_pixels,person_detected_x,person_detected_y\n";
+         "person_detected_pixels,person_detected_x,person_detected_y,person_track,person_track_error_px\n";
   for (const FrameRow& r : rows_)
     out << r.t_s << ',' << (r.confirmed ? 1 : 0) << ',' << r.estimate_x << ',' << r.estimate_y << ','
         << r.weight_share << ',' << r.window_pixels << ',' << r.mask_pixels << ',' << r.mask_on_truth << ','
@@ -256,7 +307,7 @@ void SimAnomalyScorer::writeFrameCsv(std::ostream& out) const {
                                   : std::string("-"))
         << ',' << r.nearest_error_px << ',' << r.person_pixels << ',' << r.person_x << ',' << r.person_y
         << ',' << r.person_error_px << ',' << r.person_detected_pixels << ',' << r.person_detected_x << ','
-        << r.person_detected_y << '\n';
+        << r.person_detected_y << ',' << r.person_track << ',' << r.person_track_error_px << '\n';
 }
 
 nlohmann::json SimAnomalyScorer::anomalyJson(std::string_view method) const {
@@ -267,7 +318,8 @@ nlohmann::json SimAnomalyScorer::anomalyJson(std::string_view method) const {
                       {"detected", o.alarms > 0},
                       {"alarms", o.alarms},
                       {"latency_s", optionalJson(o.alarm_s)},
-                      {"lock_s", optionalJson(o.lock_s)}});
+                      {"lock_s", optionalJson(o.lock_s)},
+                      {"first_filter_lock_s", optionalJson(o.first_lock_s)}});
   return {{"method", method},
           {"frames_scored", scored_},
           {"fp_norm_mean", scored_ > 0 ? nlohmann::json(fp_norm_sum_ / scored_) : nlohmann::json(nullptr)},
@@ -279,10 +331,14 @@ nlohmann::json SimAnomalyScorer::anomalyJson(std::string_view method) const {
 }
 
 nlohmann::json SimAnomalyScorer::trackingJson() const {
-  // mean_error_px is the figure (the walking person's centroid);
-  // mean_error_all_objects_px the nearest blob of any object, as before.
+  // mean_error_px is the figure (the walking person's centroid,
+  // from the filter on it); first_filter_* the first filter's alone, and
+  // mean_error_all_objects_px its nearest blob of any object, as before.
   return {{"mean_error_px", optionalJson(meanPersonErrorPx())},
           {"frames_on_person", person_error_n_},
+          {"frames_near_person_off_its_blob", person_off_blob_frames_},
+          {"first_filter_mean_error_px", optionalJson(firstFilterPersonErrorPx())},
+          {"first_filter_frames_on_person", first_person_error_n_},
           {"mean_error_all_objects_px", optionalJson(meanTrackingErrorPx())},
           {"frames_confirmed_on_truth", track_error_n_},
           {"frames_confirmed_without_truth", confirmed_without_truth_}};

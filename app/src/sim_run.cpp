@@ -602,6 +602,8 @@ Expected<SimSummary> runSimulation(const SimOptions& opt) {
     summary.tracking_error_all_px = scorer.meanTrackingErrorPx();
     summary.person_lock_s = scorer.lockSeconds("person");
     summary.suitcase_lock_s = scorer.lockSeconds("suitcase");
+    summary.first_filter_tracking_error_px = scorer.firstFilterPersonErrorPx();
+    summary.first_filter_person_lock_s = scorer.firstFilterLockSeconds("person");
     if (opt.write_files) {
       std::ofstream tracking_csv(opt.out_dir / "tracking.csv");
       scorer.writeFrameCsv(tracking_csv);

@@ -56,6 +56,57 @@ TEST(DatasetTruth, BorderAndSpecksAreIgnored) {
   EXPECT_EQ(cv::countNonZero(truth == 255), 64);
 }
 
+TEST(SimAnomalyScore, ThePersonsTrackIsWhicheverFilterFollowsIt) {
+  // The suitcase 45 deg to the left, the person 135 deg; the first filter on
+  // the suitcase, the second on the person.
+  vigil::drivers::sim::World world;
+  world.suitcase.centre = {2.0, 2.0};
+  world.person.path = {{-2.0, 2.0}, {-2.0, 2.001}};
+  world.person.speed_mps = 0.001;
+  const vigil::dsp::PanoramaSpec spec{720, 128, 25.0, -45.0};
+  vigil::app::SimAnomalyScorer scorer(world, true, true, spec);
+  cv::Mat objects(128, 720, CV_8UC1, cv::Scalar(0));
+  objects(cv::Rect(80, 60, 21, 21)).setTo(255);   // the suitcase, columns 80..100
+  objects(cv::Rect(262, 40, 17, 51)).setTo(255);  // the person: centroid (270, 65)
+  cv::Mat truth;
+  vigil::app::datasetTruth(objects, 30, truth);
+  const vigil::drivers::sim::Pose2D pose{};
+  vigil::app::AnomalyStatus status;
+  status.targets = 2;
+  scorer.addFrame(1.0, pose, objects, truth, status);  // both visible, nothing confirmed
+  status.target_estimates[0].x_px = 90.0f;
+  status.target_estimates[0].y_px = 70.0f;
+  status.target_estimates[1].x_px = 273.0f;
+  status.target_estimates[1].y_px = 69.0f;
+  status.target_confirmed = {true, true, false, false};
+  status.estimate = status.target_estimates[0];
+  status.track_confirmed = true;
+  scorer.addFrame(1.5, pose, objects, truth, status);
+  ASSERT_TRUE(scorer.meanPersonErrorPx().has_value());
+  EXPECT_NEAR(*scorer.meanPersonErrorPx(), 5.0, 1e-6);  // the second filter's (3, 4) off the centroid
+  EXPECT_FALSE(scorer.firstFilterPersonErrorPx().has_value());
+  ASSERT_TRUE(scorer.lockSeconds("person").has_value());
+  EXPECT_NEAR(*scorer.lockSeconds("person"), 0.5, 1e-9);
+  EXPECT_FALSE(scorer.firstFilterLockSeconds("person").has_value());
+  ASSERT_TRUE(scorer.firstFilterLockSeconds("suitcase").has_value());
+  EXPECT_NEAR(*scorer.firstFilterLockSeconds("suitcase"), 0.5, 1e-9);
+  // The second filter unconfirmed: the person is not tracked in this frame.
+  status.target_confirmed = {true, false, false, false};
+  scorer.addFrame(2.0, pose, objects, truth, status);
+  EXPECT_NEAR(*scorer.meanPersonErrorPx(), 5.0, 1e-6);
+  ASSERT_EQ(scorer.frameRows().size(), 3u);
+  EXPECT_EQ(scorer.frameRows()[1].person_track, 1);
+  EXPECT_EQ(scorer.frameRows()[2].person_track, -1);
+  EXPECT_EQ(scorer.personOffBlobFrames(), 0);
+  // A filter whose nearest blob is the person's, but 100 px off it, is not
+  // on the person.
+  status.target_estimates[1].x_px = 370.0f;
+  status.target_confirmed = {true, true, false, false};
+  scorer.addFrame(2.5, pose, objects, truth, status);
+  EXPECT_NEAR(*scorer.meanPersonErrorPx(), 5.0, 1e-6);
+  EXPECT_EQ(scorer.personOffBlobFrames(), 1);
+}
+
 class SimAnomaly : public ::testing::Test {
  protected:
   void SetUp() override {
@@ -77,10 +128,11 @@ void expectAlarmsOnlyOnObjects(const SimSummary& s, const std::filesystem::path&
   // The walker is one object however often the filter loses and re-finds it.
   EXPECT_EQ(s.person_alarms, 1);
   EXPECT_EQ(s.false_alarms, 0);
-  // The issue's figures: the estimate against the walking person's centroid
-  // and the lock within 1 s of the person entering view (met in the office
-  // and the corridor; not in the lab, whose far walker the detector misses
-  // for ~2 s; docs/anomaly.md "Tracking the walker").
+  // The issue's figures, from whichever filter is on the person: the
+  // estimate against the walking person's centroid and the lock within 1 s
+  // of the person entering view (met in the office and the corridor; not in
+  // the lab, whose far walker the detector misses for ~1.5 s;
+  // docs/anomaly.md "The seam, and the person's track in whichever filter").
   ASSERT_TRUE(s.tracking_error_px.has_value());
   ASSERT_TRUE(s.tracking_error_all_px.has_value());
   ASSERT_TRUE(s.person_lock_s.has_value());
@@ -115,7 +167,8 @@ TEST_F(SimAnomaly, OfficeAlarmsOnlyOnTheScenarioObjects) {
   const SimSummary s = run(opt, "office");
   expectAlarmsOnlyOnObjects(s, opt.out_dir);
   EXPECT_EQ(s.suitcase_alarms, 1);
-  // Measured 4.4 px: the walker stays small (< 2000 px) in the office.
+  // Measured 4.1 px (the first filter alone 4.5): the walker stays small
+  // (< 2000 px) in the office.
   EXPECT_LE(*s.tracking_error_px, 10.0);
 }
 
@@ -126,10 +179,10 @@ TEST_F(SimAnomaly, CorridorAlarmsOnlyOnTheScenarioObjects) {
   const SimSummary s = run(opt, "corridor");
   expectAlarmsOnlyOnObjects(s, opt.out_dir);
   EXPECT_EQ(s.suitcase_alarms, 1);
-  // The issue's 10 px: measured 1.5 px with the estimate at the middle of
-  // the near walker's flat top, 6.7 px with the tie broken among the
-  // particles, 12.0 px with the first tied one (docs/anomaly.md "The middle
-  // of the flat top").
+  // The issue's 10 px: measured 1.3 px (the first filter alone 1.4) with the
+  // estimate at the middle of the near walker's flat top, 6.7 px with the
+  // tie broken among the particles, 12.0 px with the first tied one
+  // (docs/anomaly.md "The middle of the flat top").
   EXPECT_LE(*s.tracking_error_px, 5.0);
 }
 
@@ -142,7 +195,7 @@ TEST_F(SimAnomaly, LabAlarmsOnlyOnTheScenarioObjects) {
   // The walker is in view nearly all the pass: the suitcase alarms through
   // the second target's filter (docs/anomaly.md "Two targets").
   EXPECT_EQ(s.suitcase_alarms, 1);
-  // Measured 4.5 px, the issue's 10 (docs/anomaly.md "The middle of the flat top").
+  // Measured 4.4 px, the issue's 10 (docs/anomaly.md "The middle of the flat top").
   EXPECT_LE(*s.tracking_error_px, 10.0);
 }
 

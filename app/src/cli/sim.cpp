@@ -130,6 +130,13 @@ int runSim(const SimCliOptions& cli) {
       std::cout << "; person locked " << *result->person_lock_s << " s after visible";
     if (result->suitcase_lock_s)
       std::cout << "; suitcase locked " << *result->suitcase_lock_s << " s after visible";
+    if (result->first_filter_tracking_error_px || result->first_filter_person_lock_s) {
+      std::cout << "; the first filter alone:";
+      if (result->first_filter_tracking_error_px)
+        std::cout << " person " << *result->first_filter_tracking_error_px << " px";
+      if (result->first_filter_person_lock_s)
+        std::cout << ", locked " << *result->first_filter_person_lock_s << " s";
+    }
     std::cout << "\n";
   }
   for (const auto& e : result->events) std::cout << "  " << e << "\n";

@@ -137,10 +137,14 @@ struct AnomalyStatus {
   std::uint64_t frames_processed = 0;
   std::uint64_t frames_dropped = 0;  // offered by control while the task was busy
   double route_distance_m = 0.0;
-  int reference = -1;      // the matched reference
-  int anomaly_pixels = 0;  // in the whole mask
-  dsp::TrackEstimate estimate{};
+  int reference = -1;             // the matched reference
+  int anomaly_pixels = 0;         // in the whole mask
+  dsp::TrackEstimate estimate{};  // the first filter's (the whole mask)
   bool track_confirmed = false;
+  // Every filter's (AnomalyTaskParams::targets of them; the first as above).
+  int targets = 0;
+  std::array<dsp::TrackEstimate, kMaxTrackTargets> target_estimates{};
+  std::array<bool, kMaxTrackTargets> target_confirmed{};
   std::uint32_t alarms = 0;
 };
 static_assert(std::is_trivially_copyable_v<AnomalyStatus>);

@@ -57,13 +57,25 @@ class SimAnomalyScorer {
   int alarmsFor(std::string_view kind) const;
   int falseAlarms() const { return false_alarms_; }
   // The tracking figure: the confirmed estimate against the centroid
-  // of the walking person's truth pixels, over the frames whose nearest truth
-  // blob is the person's (null without a person or such a frame).
+  // of the walking person's truth pixels, over the frames where a filter is
+  // on the person's blob (give or take half a window; the first such
+  // filter's estimate; null without a person or such a frame). Each next
+  // filter follows what the ones before it do not, so the person's track
+  // may be any of them.
   std::optional<double> meanPersonErrorPx() const;
-  // The earlier figure: against the nearest truth blob of any object (the
-  // suitcase too), over every confirmed frame with truth.
+  // Frames where a confirmed filter's nearest truth blob was the person's
+  // but none was on it (following something else near it).
+  int personOffBlobFrames() const { return person_off_blob_frames_; }
+  // The earlier figure, the first filter alone (the whole mask), over the
+  // frames whose nearest truth blob is the person's wherever the estimate.
+  std::optional<double> firstFilterPersonErrorPx() const;
+  // The earlier figure: the first filter against the nearest truth blob of
+  // any object (the suitcase too), over every confirmed frame with truth.
   std::optional<double> meanTrackingErrorPx() const;
+  // From an object's first visibility to the first frame a confirmed
+  // filter's estimate is on it (any filter / the first one).
   std::optional<double> lockSeconds(std::string_view kind) const;
+  std::optional<double> firstFilterLockSeconds(std::string_view kind) const;
 
   // One row per scored frame (tracking.csv of `vigil sim`): for looking at
   // where the estimate was against the truth.
@@ -81,7 +93,9 @@ class SimAnomalyScorer {
     // what a tracker could at best estimate from this frame's detection.
     int person_detected_pixels = 0;
     double person_detected_x = -1.0, person_detected_y = -1.0;
-    double person_error_px = -1.0;  // -1 where not counted
+    double person_error_px = -1.0;  // the first filter's; -1 where not counted
+    int person_track = -1;          // the filter scored on the person, -1 none
+    double person_track_error_px = -1.0;
   };
   const std::vector<FrameRow>& frameRows() const { return rows_; }
   void writeFrameCsv(std::ostream& out) const;
@@ -91,8 +105,9 @@ class SimAnomalyScorer {
     std::string kind;
     std::optional<double> first_visible_s;
     std::optional<double> last_visible_s;
-    std::optional<double> lock_s;   // first confirmed track on it, from first visibility
-    std::optional<double> alarm_s;  // first alarm attributed, from first visibility
+    std::optional<double> lock_s;        // first confirmed track on it, from first visibility
+    std::optional<double> first_lock_s;  // the same, the first filter's
+    std::optional<double> alarm_s;       // first alarm attributed, from first visibility
     int alarms = 0;
   };
   double objectAzimuthDeg(std::size_t i, double t_s, const drivers::sim::Pose2D& pose) const;
@@ -108,8 +123,11 @@ class SimAnomalyScorer {
   int false_alarm_frames_ = 0;  // ... that got mask pixels
   double track_error_sum_ = 0.0;
   int track_error_n_ = 0;
-  double person_error_sum_ = 0.0;
+  double person_error_sum_ = 0.0;  // the filter on the person
   int person_error_n_ = 0;
+  double first_person_error_sum_ = 0.0;
+  int first_person_error_n_ = 0;
+  int person_off_blob_frames_ = 0;
   int confirmed_without_truth_ = 0;
   int false_alarms_ = 0;
   cv::Mat anomalous_, labels_, stats_, centroids_;

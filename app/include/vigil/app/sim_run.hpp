@@ -82,7 +82,9 @@ struct SimSummary {
   // The anomaly task (when enabled): alarms raised, those attributed to no
   // scenario object, per object, the mean tracking error against the walking
   // person's centroid (the figure) and against the nearest truth blob
-  // of any object (the suitcase too), and the lock times from first sight.
+  // of any object (the suitcase too), and the lock times from first sight:
+  // the person's figures from whichever filter follows it, and the first
+  // filter's alone (SimAnomalyScorer).
   int alarms = 0;
   int false_alarms = 0;
   int suitcase_alarms = 0;
@@ -91,6 +93,8 @@ struct SimSummary {
   std::optional<double> tracking_error_all_px;
   std::optional<double> person_lock_s;
   std::optional<double> suitcase_lock_s;
+  std::optional<double> first_filter_tracking_error_px;
+  std::optional<double> first_filter_person_lock_s;
 };
 
 // Errors: bad world file (names file, line, key), unwritable output folder.
