@@ -33,6 +33,11 @@ double footRange(double foot_elevation_deg, const AlarmParams& params) {
 
 namespace {
 
+// Seconds from one sighting's stamp to a later one's (0 if not later).
+double secondsBetween(std::int64_t from_ns, std::int64_t to_ns) {
+  return std::max(0.0, static_cast<double>(to_ns - from_ns) / 1e9);
+}
+
 // The last row of the blob under the estimate going from the estimate's row
 // by `step` (+1 down, -1 up) within its `window` columns (azimuth wraps),
 // across gaps of up to max_gap_rows; -1 when there is none.
@@ -154,25 +159,24 @@ AlarmLogic::Stature AlarmLogic::merged(Stature a, Stature b) {
 }
 
 double AlarmLogic::footSpeedMps(const TrackStart& from, const Remembered& seen) {
-  const double dt_s = static_cast<double>(seen.stamp_ns - from.ns) / 1e9;
+  const double dt_s = secondsBetween(from.ns, seen.stamp_ns);
   if (!seen.has_position || !(dt_s > 0.0)) return 0.0;
   return std::hypot(seen.x_m - from.x_m, seen.y_m - from.y_m) / dt_s;
 }
 
-AlarmLogic::Motion AlarmLogic::motionOf(const TrackStart& from, const Remembered& seen,
-                                        Stature stature) const {
+AlarmLogic::Motion AlarmLogic::motionOf(const TrackStart& from, const Remembered& seen) const {
   if (seen.has_position && !seen.grounded) return Motion::kUnsure;  // no foot: no telling
   if (footSpeedMps(from, seen) <= params_.moving_speed_mps) return Motion::kStill;
   // Shorter than a person it does not walk: its foot moved as its blob was
   // segmented (lab seed 4: the suitcase's foot 6.3 -> 4.9 m and 0.13 m
   // across the view in its half second as a candidate, a walker by its foot).
-  if (stature != Stature::kShort && apparentSpeedMps(from, seen) > params_.moving_speed_mps)
+  if (seen.stature != Stature::kShort && apparentSpeedMps(from, seen) > params_.moving_speed_mps)
     return Motion::kWalking;
   return Motion::kUnsure;  // it moved no more than the range error explains
 }
 
 double AlarmLogic::apparentSpeedMps(const TrackStart& from, const Remembered& seen) const {
-  const double dt_s = static_cast<double>(seen.stamp_ns - from.ns) / 1e9;
+  const double dt_s = secondsBetween(from.ns, seen.stamp_ns);
   if (!seen.has_position || !(dt_s > 0.0)) return 0.0;
   const double dx = seen.x_m - from.x_m;
   const double dy = seen.y_m - from.y_m;
@@ -192,7 +196,7 @@ std::optional<std::size_t> AlarmLogic::findNearByBearing(double route_m, double 
   for (std::size_t i = 0; i < count_; ++i) {
     const Remembered& o = objects_[i];
     const bool near_on_route = std::abs(o.route_m - route_m) <= params_.same_object_route_m;
-    const bool seen_lately = static_cast<double>(stamp_ns - o.stamp_ns) / 1e9 <= params_.same_object_gap_s;
+    const bool seen_lately = secondsBetween(o.stamp_ns, stamp_ns) <= params_.same_object_gap_s;
     if (!near_on_route && !seen_lately) continue;
     const double az = std::abs(azimuthDifferenceDeg(o.azimuth_deg, azimuth_deg));
     if (az <= best_az) {
@@ -243,15 +247,6 @@ std::optional<std::size_t> AlarmLogic::findNear(const Remembered& seen, Motion m
   }
   return best;
 }
-
-namespace {
-
-// Seconds from one sighting's stamp to a later one's (0 if not later).
-double secondsBetween(std::int64_t from_ns, std::int64_t to_ns) {
-  return std::max(0.0, static_cast<double>(to_ns - from_ns) / 1e9);
-}
-
-}  // namespace
 
 AlarmLogic::RobotPosition AlarmLogic::robotAt(const Remembered& seen) {
   return {seen.x_m - seen.range_m * std::cos(seen.bearing_rad),
@@ -334,8 +329,7 @@ bool AlarmLogic::claimedByAnotherCandidate(std::size_t index, const Remembered& 
     if (!other.has_position || seen.stamp_ns - other.stamp_ns > kJustNowNs) continue;
     if (std::hypot(other.x_m - seen.x_m, other.y_m - seen.y_m) <= kSameSpotM) continue;
     if (onTheSpotOf(other, index)) continue;
-    const std::optional<double> other_slack =
-        slackTo(object, other, motionOf(f.candidate.first, other, other.stature));
+    const std::optional<double> other_slack = slackTo(object, other, motionOf(f.candidate.first, other));
     if (other_slack && *other_slack > slack) return true;
   }
   return false;
@@ -408,7 +402,7 @@ std::optional<AlarmEvent> AlarmLogic::update(const TrackObservation& obs, int ta
   const Remembered seen = sighting(obs, azimuth);
   if (f.following) {
     Remembered& o = objects_[*f.following];
-    const Remembered held = withHeldRange(o, seen);
+    Remembered held = withHeldRange(o, seen);
     if (std::abs(azimuthDifferenceDeg(azimuth, o.azimuth_deg)) <= params_.max_step_deg && !jumped(o, held)) {
       // The same object, followed. Followed longer, it shows better whether
       // it walks: a walker that came straight at the robot (its motion all
@@ -418,12 +412,11 @@ std::optional<AlarmEvent> AlarmLogic::update(const TrackObservation& obs, int ta
         return std::nullopt;
       }
       f.following_stature.add(held.stature);
-      const Stature stature = merged(o.stature, f.following_stature.verdict());
+      held.stature = merged(o.stature, f.following_stature.verdict());
       const Motion motion =
-          motionOf(f.following_since, held, stature) == Motion::kWalking ? Motion::kWalking : o.motion;
+          motionOf(f.following_since, held) == Motion::kWalking ? Motion::kWalking : o.motion;
       o = held;
       o.motion = motion;
-      o.stature = stature;
       return std::nullopt;
     }
     f.following.reset();  // the filter jumped to another blob: judge it afresh
@@ -442,9 +435,9 @@ std::optional<AlarmEvent> AlarmLogic::update(const TrackObservation& obs, int ta
   candidate.last = seen;
   candidate.last.stature = candidate.stature.verdict();
   const Remembered& judged = candidate.last;  // this sighting, with the candidate's stature
-  const double followed_s = static_cast<double>(obs.stamp_ns - candidate.first.ns) / 1e9;
+  const double followed_s = secondsBetween(candidate.first.ns, obs.stamp_ns);
   if (followed_s < params_.alarm_after_s) return std::nullopt;
-  const Motion motion = motionOf(candidate.first, judged, judged.stature);
+  const Motion motion = motionOf(candidate.first, judged);
   if (footSpeedMps(candidate.first, judged) > params_.implausible_speed_mps) {
     candidate.first = here;  // not one object yet: follow it afresh
     candidate.stature = {};

@@ -742,6 +742,7 @@ void Firmware::anomaly(std::int64_t now_ns) {
       observation.height_m =
           objectHeight(anomaly_spec_.elevationDeg(topRow(mask, estimate, window)), range, ap);
     }
+    st.target_height_m[k] = observation.height_m;
     if (const auto alarm = alarm_logic_->update(observation, static_cast<int>(k))) {
       if (!queueAlarm(*alarm, target.tracker)) ++alarms_dropped_;  // it still fires, its snapshot is lost
       if (!first_alarm) first_alarm = alarm;

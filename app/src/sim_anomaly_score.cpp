@@ -128,6 +128,8 @@ void SimAnomalyScorer::addFrame(double t_s, const drivers::sim::Pose2D& pose, co
   row.estimate_x = status.estimate.x_px;
   row.estimate_y = status.estimate.y_px;
   row.weight_share = status.estimate.weight_share;
+  if (status.targets > 0 && !std::isnan(status.target_height_m[0]))
+    row.estimate_height_m = status.target_height_m[0];
   row.window_pixels = status.estimate.anomaly_pixels;
   row.mask_pixels = status.anomaly_pixels;
   row.mask_on_truth = static_cast<int>(errors.truth_pixels - errors.fn);
@@ -299,7 +301,8 @@ void SimAnomalyScorer::writeFrameCsv(std::ostream& out) const {
   out << "t_s,confirmed,estimate_x,estimate_y,weight_share,window_pixels,mask_pixels,mask_on_truth,"
          "nearest_object,nearest_error_px,"
          "person_pixels,person_x,person_y,person_error_px,"
-         "person_detected_pixels,person_detected_x,person_detected_y,person_track,person_track_error_px\n";
+         "person_detected_pixels,person_detected_x,person_detected_y,person_track,person_track_error_px,"
+         "estimate_height_m\n";
   for (const FrameRow& r : rows_)
     out << r.t_s << ',' << (r.confirmed ? 1 : 0) << ',' << r.estimate_x << ',' << r.estimate_y << ','
         << r.weight_share << ',' << r.window_pixels << ',' << r.mask_pixels << ',' << r.mask_on_truth << ','
@@ -307,7 +310,8 @@ void SimAnomalyScorer::writeFrameCsv(std::ostream& out) const {
                                   : std::string("-"))
         << ',' << r.nearest_error_px << ',' << r.person_pixels << ',' << r.person_x << ',' << r.person_y
         << ',' << r.person_error_px << ',' << r.person_detected_pixels << ',' << r.person_detected_x << ','
-        << r.person_detected_y << ',' << r.person_track << ',' << r.person_track_error_px << '\n';
+        << r.person_detected_y << ',' << r.person_track << ',' << r.person_track_error_px << ','
+        << r.estimate_height_m << '\n';
 }
 
 nlohmann::json SimAnomalyScorer::anomalyJson(std::string_view method) const {

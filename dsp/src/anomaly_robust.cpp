@@ -943,20 +943,16 @@ void RobustStereoDetector::clean(const cv::Mat& combined, const cv::Mat& disagre
       const int seed_end = seed_rows * w;
       const auto colour_seed = static_cast<float>(params_.colour_seed_threshold);
       const float* cc = colourSeeds() ? combined_colour_.ptr<float>(0) : nullptr;
-      if (agreed) {
-        // Only where the references agree: there a difference from both is
-        // not parallax that the pair itself already shows.
-        const auto agreed_seed = static_cast<float>(params_.agreed_seed_threshold);
-        const std::uint8_t* dis = disagreement.data;
-        for (const int p : blob_pixels_)
-          seeds +=
-              p < seed_end && dis[p] == 0 && (c[p] > agreed_seed || (cc != nullptr && cc[p] > colour_seed))
-                  ? 1
-                  : 0;
-      } else {
-        for (const int p : blob_pixels_)
-          seeds += p < seed_end && (c[p] > seed || (cc != nullptr && cc[p] > colour_seed)) ? 1 : 0;
-      }
+      // With the references' disagreement, seeds only where they agree:
+      // there a difference from both is not parallax that the pair itself
+      // already shows.
+      const std::uint8_t* dis = agreed ? disagreement.data : nullptr;
+      const float level = agreed ? static_cast<float>(params_.agreed_seed_threshold) : seed;
+      for (const int p : blob_pixels_)
+        seeds += p < seed_end && (dis == nullptr || dis[p] == 0) &&
+                         (c[p] > level || (cc != nullptr && cc[p] > colour_seed))
+                     ? 1
+                     : 0;
     }
     const auto area = static_cast<int>(blob_pixels_.size());
     const int min_seeds = agreed ? params_.agreed_min_seed_pixels : params_.min_seed_pixels;
@@ -987,13 +983,8 @@ void RobustStereoDetector::referenceDisagreement(const cv::Mat& reference, const
   prepare(other_reference, reference);
   reuse_gain_ = false;
   changeAgainst(other_reference, reference, nullptr);  // its score only
-  const auto threshold = static_cast<float>(params_.agreement_threshold);
-  agreement_tmp_.create(reference.size(), CV_8UC1);
-  for (int y = 0; y < reference.rows; ++y) {
-    const auto* sc = score_.ptr<float>(y);
-    auto* out = agreement_tmp_.ptr<std::uint8_t>(y);
-    for (int x = 0; x < reference.cols; ++x) out[x] = sc[x] > threshold ? 255 : 0;
-  }
+  agreement_tmp_.create(reference.size(), CV_8UC1);    // so that compare() does not allocate
+  cv::compare(score_, params_.agreement_threshold, agreement_tmp_, cv::CMP_GT);
   squareMinMax<false>(agreement_tmp_, params_.agreement_dilate, morph_tmp_, disagreement);
 }
 

@@ -81,6 +81,7 @@ TEST(SimAnomalyScore, ThePersonsTrackIsWhicheverFilterFollowsIt) {
   status.target_confirmed = {true, true, false, false};
   status.estimate = status.target_estimates[0];
   status.track_confirmed = true;
+  status.target_height_m = {0.6, 1.8, 0.0, 0.0};
   scorer.addFrame(1.5, pose, objects, truth, status);
   ASSERT_TRUE(scorer.meanPersonErrorPx().has_value());
   EXPECT_NEAR(*scorer.meanPersonErrorPx(), 5.0, 1e-6);  // the second filter's (3, 4) off the centroid
@@ -96,6 +97,7 @@ TEST(SimAnomalyScore, ThePersonsTrackIsWhicheverFilterFollowsIt) {
   EXPECT_NEAR(*scorer.meanPersonErrorPx(), 5.0, 1e-6);
   ASSERT_EQ(scorer.frameRows().size(), 3u);
   EXPECT_EQ(scorer.frameRows()[1].person_track, 1);
+  EXPECT_DOUBLE_EQ(scorer.frameRows()[1].estimate_height_m, 0.6);  // the first filter's object's
   EXPECT_EQ(scorer.frameRows()[2].person_track, -1);
   EXPECT_EQ(scorer.personOffBlobFrames(), 0);
   // A filter whose nearest blob is the person's, but 100 px off it, is not

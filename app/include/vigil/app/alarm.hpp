@@ -116,12 +116,12 @@ struct AlarmParams {
   // A blob whose top stands at least this high above its foot's place on
   // the floor is a person (see the header comment). Measured over the first
   // filter's sightings on each object (vigil sim --anomalies all: office and
-  // corridor seed 1, lab seed 4): the walker 1.65-1.71 m at the 5th
-  // percentile, median 1.76 m; the suitcase median 0.40-0.80 m, at most
-  // 0.92 m but for one of the lab's 7 (1.73 m); in vigil demo the walker
-  // 1.74-1.85 m in every frame before its two alarms. The camera is at
-  // 1.30 m: a person's top is above the horizon at any range, a suitcase's
-  // below it. A candidate's stature is what most of its sightings show.
+  // corridor seed 1, lab seed 4; scripts/object_heights.py): the walker
+  // 1.65-1.71 m at the 5th percentile, median 1.76 m; the suitcase median
+  // 0.40-0.80 m, at most 0.92 m but for one of the lab's 7 (1.73 m). The
+  // camera is at 1.30 m: a person's top is above the horizon at any range, a
+  // suitcase's below it. A candidate's stature is what most of its sightings
+  // show.
   double person_min_height_m = 1.2;
 };
 
@@ -257,8 +257,9 @@ class AlarmLogic {
   // object towards or away from the robot, never across its view.
   double apparentSpeedMps(const TrackStart& from, const Remembered& seen) const;
   static double footSpeedMps(const TrackStart& from, const Remembered& seen);  // plain average speed
-  // How the foot moved from `from` to `seen`; shorter than a person, at most unsure.
-  Motion motionOf(const TrackStart& from, const Remembered& seen, Stature stature) const;
+  // How the foot moved from `from` to `seen`; shorter than a person (seen's
+  // stature), at most unsure.
+  Motion motionOf(const TrackStart& from, const Remembered& seen) const;
   static constexpr std::size_t kMaxObjects = 64;
 
   Remembered sighting(const TrackObservation& obs, double azimuth_deg) const;

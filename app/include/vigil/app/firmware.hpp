@@ -145,6 +145,8 @@ struct AnomalyStatus {
   int targets = 0;
   std::array<dsp::TrackEstimate, kMaxTrackTargets> target_estimates{};
   std::array<bool, kMaxTrackTargets> target_confirmed{};
+  // Each filter's object's height above the floor this frame (TrackObservation::height_m; NaN unknown).
+  std::array<double, kMaxTrackTargets> target_height_m{};
   std::uint32_t alarms = 0;
 };
 static_assert(std::is_trivially_copyable_v<AnomalyStatus>);

@@ -93,8 +93,9 @@ class SimAnomalyScorer {
     // what a tracker could at best estimate from this frame's detection.
     int person_detected_pixels = 0;
     double person_detected_x = -1.0, person_detected_y = -1.0;
-    double person_error_px = -1.0;  // the first filter's; -1 where not counted
-    int person_track = -1;          // the filter scored on the person, -1 none
+    double person_error_px = -1.0;    // the first filter's; -1 where not counted
+    double estimate_height_m = -1.0;  // the first filter's object's height (-1 unknown)
+    int person_track = -1;            // the filter scored on the person, -1 none
     double person_track_error_px = -1.0;
   };
   const std::vector<FrameRow>& frameRows() const { return rows_; }
