@@ -116,6 +116,14 @@ void* RtTask::entry(void* self) {
   semWait(task->go_);
   prefaultStack(task->config_.placement.prefault_stack_bytes);
   task->run_();
+  // The body is done: end as an ordinary thread. Thread exit takes locks
+  // that spin with sched_yield (the allocator's, AddressSanitizer's
+  // quarantine); with every task leaving at once as SCHED_FIFO, the spinners
+  // starved the holder on 2 cores and `vigil run` never stopped after
+  // SIGTERM (test_runtime SigtermStopsInOrder, dev build as root: 10 min
+  // at 188 % CPU in __asan::AsanThread::Destroy).
+  const sched_param ordinary{};
+  pthread_setschedparam(pthread_self(), SCHED_OTHER, &ordinary);
   return nullptr;
 }
 

@@ -279,6 +279,33 @@ TEST(RtTask, RunsWithFifoOrFallsBackAndSaysSo) {
   }
 }
 
+TEST(RtTask, EndsAsAnOrdinaryThread) {
+  // Thread exit takes locks that spin with sched_yield; a SCHED_FIFO thread
+  // spinning there starves the holder (rt_task.cpp). What runs at the
+  // thread's exit (a thread_local's destructor) finds it SCHED_OTHER.
+  if (!mayUseFifo(50)) GTEST_SKIP() << "SCHED_FIFO not granted here: nothing to give up";
+  static std::atomic<int> policy_at_exit{-1};
+  struct AtExit {
+    ~AtExit() {
+      sched_param param{};
+      int policy = -1;
+      pthread_getschedparam(pthread_self(), &policy, &param);
+      policy_at_exit.store(policy);
+    }
+  };
+  RtTask task(RtTaskConfig{"vigil-exit", 50, {}});
+  int policy_in_body = -1;
+  task.start([&] {
+    thread_local AtExit at_exit;
+    (void)at_exit;
+    sched_param param{};
+    pthread_getschedparam(pthread_self(), &policy_in_body, &param);
+  });
+  task.join();
+  EXPECT_EQ(policy_in_body, SCHED_FIFO);
+  EXPECT_EQ(policy_at_exit.load(), SCHED_OTHER);
+}
+
 // Takes CAP_SYS_NICE out of the calling thread's effective set (capabilities
 // are per thread: the rest of the process keeps it); threads it creates
 // inherit the reduced set. A no-op for an unprivileged process.
