@@ -270,20 +270,24 @@ const std::array<float, 256> kLogOffset = [] {
 // the live pixels. Each score is the same float expression, evaluated in the
 // same order, as when it was one scalar loop (the masks are bit-identical).
 template <int C>
-void RobustStereoDetector::scorePairs(const cv::Mat& reference_planes) {
+void RobustStereoDetector::scorePairs(const Prepared& live_image, const Prepared& reference, int row0,
+                                      int row1, bool score_only) {
+  const cv::Mat& reference_planes = reference.planes;
   const RobustAnomalyParams& params = params_;
   const float inv_structure = static_cast<float>(1.0 / params.structure_threshold);
   const bool use_chroma = C == 3 && params.chroma_threshold > 0.0;
   const float inv_chroma = use_chroma ? static_cast<float>(1.0 / params.chroma_threshold) : 0.0f;
   const int min_sum = params.chroma_min_sum;
   const bool chroma_search = use_chroma && params.chroma_neighbourhood;
-  const int h = z_ref_.rows;
-  const int w = z_ref_.cols;
+  const int h = reference.z.rows;
+  const int w = reference.z.cols;
   const bool use_texture = params.texture_threshold > 0.0;
   const float inv_texture = use_texture ? static_cast<float>(1.0 / params.texture_threshold) : 0.0f;
   const bool use_brightness = params.brightness_threshold > 0.0;
   const float inv_brightness = use_brightness ? static_cast<float>(1.0 / params.brightness_threshold) : 0.0f;
-  const bool use_colour = params.colour_threshold > 0.0;
+  // The score alone (the references' disagreement): the colour test only
+  // grows blobs, so it is left out there, and so is the evidence.
+  const bool use_colour = params.colour_threshold > 0.0 && !(score_only && params.seed_threshold > 0.0);
   const float inv_colour = use_colour ? static_cast<float>(1.0 / params.colour_threshold) : 0.0f;
   // With hysteresis the colour test only grows blobs (pair_colour); the
   // seeds stay structure and chromaticity, which a lamp's pool keeps.
@@ -300,16 +304,16 @@ void RobustStereoDetector::scorePairs(const cv::Mat& reference_planes) {
   float* const colour = slot[kSlotColour];
   std::int32_t* const partner = partner_.data();
   std::uint32_t* const live = live_row_.data();
-  for (int y = 0; y < h; ++y) {
-    const auto* zr = z_ref_.ptr<float>(y);
+  for (int y = row0; y < row1; ++y) {
+    const auto* zr = reference.z.ptr<float>(y);
     const auto* d = disparity_.ptr<std::int16_t>(y);
     const auto* occ = occluded_.ptr<std::uint8_t>(y);
     // 1. The live side in reference order.
     partnerRow(occ, d, w, partner);
-    gatherRow(z_live_.ptr<float>(y), partner, w, slot[kSlotZ]);
-    if (live_bytes) gatherRow(packed_live_.ptr<std::uint32_t>(y), partner, w, live);
+    gatherRow(live_image.z.ptr<float>(y), partner, w, slot[kSlotZ]);
+    if (live_bytes) gatherRow(live_image.packed.ptr<std::uint32_t>(y), partner, w, live);
     if (use_colour) gatherRow(gain_k_.ptr<float>(y), partner, w, slot[kSlotGainK]);
-    if (use_texture) gatherRow(contrast_live_.ptr<float>(y), partner, w, slot[kSlotContrast]);
+    if (use_texture) gatherRow(live_image.contrast.ptr<float>(y), partner, w, slot[kSlotContrast]);
     if (use_brightness) {
       gatherRow(log_ratio_.ptr<float>(y), partner, w, slot[kSlotLogRatio]);
       gatherRow(gain_.ptr<float>(y), partner, w, slot[kSlotGain]);
@@ -326,7 +330,7 @@ void RobustStereoDetector::scorePairs(const cv::Mat& reference_planes) {
       // 3 x 3 neighbourhood was slower and found less: lab total 0.62
       // against 0.56.) At the first and last row a neighbour row repeats
       // the partner's: the minimum is the same.
-      auto ref = [&](int c, int row) { return chroma_ref_.ptr<float>(c * h + row); };
+      auto ref = [&](int c, int row) { return reference.chroma.ptr<float>(c * h + row); };
       const int up = std::max(0, y - 1);
       const int down = std::min(h - 1, y + 1);
       chromaSearchRow(ref(0, up), ref(1, up), ref(2, up), ref(0, y), ref(1, y), ref(2, y), ref(0, down),
@@ -335,10 +339,10 @@ void RobustStereoDetector::scorePairs(const cv::Mat& reference_planes) {
       chromaPartnerRow(planeRow(reference_planes, h, 0, y), planeRow(reference_planes, h, 1, y),
                        planeRow(reference_planes, h, 2, y), live, min_sum, inv_chroma, w, s);
     }
-    if (use_texture) textureRow(contrast_ref_.ptr<float>(y), slot[kSlotContrast], inv_texture, w, s);
+    if (use_texture) textureRow(reference.contrast.ptr<float>(y), slot[kSlotContrast], inv_texture, w, s);
     // Evidence: structure or colour changed by themselves. A lamp's pool
     // dims a wall and keeps its texture and colour; an object replaces
-    // them, at least along its outline (clean() keeps a blob only with
+    // them, at least along its outline (filterBlobs() keeps a blob only with
     // enough evidence in it).
     if (separate_evidence) std::copy_n(s, w, ev_score);
     if (use_brightness) brightnessRow(slot[kSlotLogRatio], slot[kSlotGain], inv_brightness, w, s);
@@ -347,7 +351,7 @@ void RobustStereoDetector::scorePairs(const cv::Mat& reference_planes) {
       // lighting out: live / g ~ reference where only the light changed.
       // k = e^-G, interpolated between the cells' (no exp per pixel).
       // Without hysteresis the colour test alone decides the change;
-      // structure and chromaticity are then only the evidence clean() asks
+      // structure and chromaticity are then only the evidence filterBlobs() asks
       // of a blob (measured: their partial scores added to it doubled the
       // false positives in the lab).
       float* dst = colour_grows ? colour : s;
@@ -360,10 +364,15 @@ void RobustStereoDetector::scorePairs(const cv::Mat& reference_planes) {
 
     // 3. Back to the live pixels; those without a partner score 0.
     auto* out = pair_score_.ptr<float>(y);
+    std::fill(out, out + w, 0.0f);  // not Mat::setTo: it allocates a scalar buffer per call
+    if (score_only) {
+      for (int x = 0; x < w; ++x)
+        if (occ[x] == 0) out[partner[x]] = s[x];
+      continue;
+    }
     auto* col = colour_grows ? pair_colour_.ptr<float>(y) : nullptr;
     auto* ev = evidence_.ptr<std::uint8_t>(y);
     std::fill(ev, ev + w, std::uint8_t{0});
-    std::fill(out, out + w, 0.0f);  // not Mat::setTo: it allocates a scalar buffer per call
     if (col != nullptr) std::fill(col, col + w, 0.0f);
     for (int x = 0; x < w; ++x) {
       if (occ[x] != 0) continue;
@@ -614,68 +623,78 @@ void RobustStereoDetector::setMaxDisparity(int pixels) {
   params_.max_disparity = std::clamp(pixels, 1, 255);
 }
 
-void RobustStereoDetector::prepare(const cv::Mat& live, const cv::Mat& reference) {
-  CV_Assert(live.type() == reference.type() && live.size() == reference.size());
-  CV_Assert(live.type() == CV_8UC3 || live.type() == CV_8UC1);
-  CV_Assert(live.cols >= params_.normalise.window && live.rows >= 1);
-  ensureSymmetricRange(stereo_, active_max_disparity_, params_.stereo, params_.max_disparity, live.cols);
+void RobustStereoDetector::setUp(const cv::Mat& image) {
+  CV_Assert(image.type() == CV_8UC3 || image.type() == CV_8UC1);
+  CV_Assert(image.cols >= params_.normalise.window && image.rows >= 1);
+  ensureSymmetricRange(stereo_, active_max_disparity_, params_.stereo, params_.max_disparity, image.cols);
   // The seam's columns, as wide as the DP's range unless configured.
   wrap_ = params_.azimuth_wrap
-              ? std::min(live.cols, params_.wrap_columns > 0 ? params_.wrap_columns : active_max_disparity_)
+              ? std::min(image.cols, params_.wrap_columns > 0 ? params_.wrap_columns : active_max_disparity_)
               : 0;
-  if (!normaliser_ || normaliser_->width() != live.cols || normaliser_->height() != live.rows) {
-    normaliser_.emplace(live.cols, live.rows, params_.normalise);  // parameters checked by create()
-    blob_stack_.reserve(live.total());
-    blob_pixels_.reserve(live.total());
+  if (!normaliser_ || normaliser_->width() != image.cols || normaliser_->height() != image.rows) {
+    normaliser_.emplace(image.cols, image.rows, params_.normalise);  // parameters checked by create()
+    blob_stack_.reserve(image.total());
+    blob_pixels_.reserve(image.total());
   }
-  pair_score_.create(live.size(), CV_32FC1);
-  pair_colour_.create(live.size(), CV_32FC1);
-  evidence_.create(live.size(), CV_8UC1);
-  log_ratio_.create(live.size(), CV_32FC1);
-  gain_.create(live.size(), CV_32FC1);
-  gain_k_.create(live.size(), CV_32FC1);
+  const cv::Size size = image.size();
+  pair_score_.create(size, CV_32FC1);
+  pair_colour_.create(size, CV_32FC1);
+  evidence_.create(size, CV_8UC1);
+  log_ratio_.create(size, CV_32FC1);
+  gain_.create(size, CV_32FC1);
+  gain_k_.create(size, CV_32FC1);
+  disparity_.create(size, CV_16SC1);
+  occluded_.create(size, CV_8UC1);
+  if (wrap_ > 0) {
+    wrap_disparity_.create(image.rows, image.cols + 2 * wrap_, CV_16SC1);
+    wrap_occluded_.create(image.rows, image.cols + 2 * wrap_, CV_8UC1);
+  }
   const int cell = params_.gain_cell;
   const auto cells =
-      static_cast<std::size_t>(((live.cols + cell - 1) / cell) * ((live.rows + cell - 1) / cell));
+      static_cast<std::size_t>(((image.cols + cell - 1) / cell) * ((image.rows + cell - 1) / cell));
   cell_values_.reserve(std::max(static_cast<std::size_t>(cell * cell), cells));
   cell_median_.resize(cells);
   cell_gain_.resize(cells);
   cell_gain_k_.resize(cells);
   neighbourhood_.reserve(static_cast<std::size_t>(params_.gain_median_cells * params_.gain_median_cells));
-  const auto columns = static_cast<std::size_t>(live.cols);
+  const auto columns = static_cast<std::size_t>(image.cols);
   gain_x0_.resize(columns);
   gain_x1_.resize(columns);
   gain_tx_.resize(columns);
-  gain_rows_.resize(2 * static_cast<std::size_t>((live.rows + cell - 1) / cell) * columns);
-  change_.create(live.size(), CV_8UC1);
-  combined_.create(live.size(), CV_32FC1);
-  combined_colour_.create(live.size(), CV_32FC1);
-  pair_rows_.resize(static_cast<std::size_t>(kPairSlots) * static_cast<std::size_t>(live.cols));
-  partner_.resize(static_cast<std::size_t>(live.cols));
-  live_row_.resize(static_cast<std::size_t>(live.cols));
-  normalise(live, planes_live_, grey_live_, z_live_, z8_live_, contrast_live_);
-  if (wrap_ > 0) wrapColumns(z8_live_, wrap_, wrap_live_);
-  packed_live_.create(live.size(), CV_32SC1);
-  for (int y = 0; y < live.rows; ++y) {
-    auto* out = packed_live_.ptr<std::uint32_t>(y);
-    if (live.channels() == 3)
-      packRow(planeRow(planes_live_, live.rows, 0, y), planeRow(planes_live_, live.rows, 1, y),
-              planeRow(planes_live_, live.rows, 2, y), live.cols, out);
-    else
-      packRow(planeRow(planes_live_, live.rows, 0, y), live.cols, out);
-  }
+  gain_rows_.resize(2 * static_cast<std::size_t>((image.rows + cell - 1) / cell) * columns);
+  change_.create(size, CV_8UC1);
+  combined_.create(size, CV_32FC1);
+  combined_colour_.create(size, CV_32FC1);
+  pair_rows_.resize(static_cast<std::size_t>(kPairSlots) * static_cast<std::size_t>(image.cols));
+  partner_.resize(static_cast<std::size_t>(image.cols));
+  live_row_.resize(static_cast<std::size_t>(image.cols));
 }
 
-void RobustStereoDetector::normalise(const cv::Mat& image, cv::Mat& planes, cv::Mat& grey, cv::Mat& z,
-                                     cv::Mat& z8, cv::Mat& contrast) {
-  splitPlanes(image, planes);
-  toGrey(planes, image.channels(), grey);
+void RobustStereoDetector::prepareImage(const cv::Mat& image, Prepared& out, bool live_side,
+                                        bool reference_side) {
+  CV_Assert(normaliser_ && image.cols == normaliser_->width() && image.rows == normaliser_->height());
+  splitPlanes(image, out.planes);
+  toGrey(out.planes, image.channels(), out.grey);
   if (params_.texture_threshold > 0.0)
-    normaliser_->apply(grey, z, contrast, static_cast<float>(params_.texture_offset),
+    normaliser_->apply(out.grey, out.z, out.contrast, static_cast<float>(params_.texture_offset),
                        static_cast<float>(params_.texture_floor));
   else
-    normaliser_->apply(grey, z);
-  z.convertTo(z8, CV_8U, params_.z_scale, 128.0);
+    normaliser_->apply(out.grey, out.z);
+  out.z.convertTo(out.z8, CV_8U, params_.z_scale, 128.0);
+  if (wrap_ > 0) wrapColumns(out.z8, wrap_, out.wrapped);
+  if (live_side) {
+    out.packed.create(image.size(), CV_32SC1);
+    for (int y = 0; y < image.rows; ++y) {
+      auto* packed = out.packed.ptr<std::uint32_t>(y);
+      if (image.channels() == 3)
+        packRow(planeRow(out.planes, image.rows, 0, y), planeRow(out.planes, image.rows, 1, y),
+                planeRow(out.planes, image.rows, 2, y), image.cols, packed);
+      else
+        packRow(planeRow(out.planes, image.rows, 0, y), image.cols, packed);
+    }
+  }
+  if (reference_side && image.channels() == 3 && params_.chroma_neighbourhood)
+    toChroma(out.planes, params_.chroma_min_sum, out.chroma);
 }
 
 // The gain field G (see RobustAnomalyParams::brightness_threshold) from the
@@ -809,11 +828,10 @@ void RobustStereoDetector::estimateGain() {
   }
 }
 
-void RobustStereoDetector::changeAgainst(const cv::Mat& live, const cv::Mat& reference, cv::Mat* change_out) {
-  normalise(reference, planes_ref_, grey_ref_, z_ref_, z8_ref_, contrast_ref_);
-
+void RobustStereoDetector::matchRows(const Prepared& live, const Prepared& reference, int row0, int row1) {
   // Reference as the left image (docs/algorithms.md §6): d per reference
-  // pixel, its partner at x - d in the live image.
+  // pixel, its partner at x - d in the live image. Views of the rows: the
+  // DP's buffers depend on the width only, so a band allocates nothing.
   if (wrap_ > 0) {
     // Over the seam: the DP on both images extended by wrap_ columns from
     // the other side, its output cropped back to the panorama's columns
@@ -821,42 +839,47 @@ void RobustStereoDetector::changeAgainst(const cv::Mat& live, const cv::Mat& ref
     // on the panorama itself: the normalisation wraps by itself, and the
     // window means, the opening and the blobs are cut at the border as
     // before (extending every stage cost 9 % of the time, not 4.5 %).
-    wrapColumns(z8_ref_, wrap_, wrap_ref_);
-    stereo_.compute(wrap_ref_, wrap_live_, wrap_disparity_, wrap_occluded_);
-    disparity_.create(live.size(), CV_16SC1);
-    occluded_.create(live.size(), CV_8UC1);
-    wrap_disparity_.colRange(wrap_, wrap_ + live.cols).copyTo(disparity_);
-    wrap_occluded_.colRange(wrap_, wrap_ + live.cols).copyTo(occluded_);
+    cv::Mat disparity = wrap_disparity_.rowRange(row0, row1);
+    cv::Mat occluded = wrap_occluded_.rowRange(row0, row1);
+    stereo_.compute(reference.wrapped.rowRange(row0, row1), live.wrapped.rowRange(row0, row1), disparity,
+                    occluded);
+    const int w = live.z.cols;
+    disparity.colRange(wrap_, wrap_ + w).copyTo(disparity_.rowRange(row0, row1));
+    occluded.colRange(wrap_, wrap_ + w).copyTo(occluded_.rowRange(row0, row1));
   } else {
-    stereo_.compute(z8_ref_, z8_live_, disparity_, occluded_);
+    cv::Mat disparity = disparity_.rowRange(row0, row1);
+    cv::Mat occluded = occluded_.rowRange(row0, row1);
+    stereo_.compute(reference.z8.rowRange(row0, row1), live.z8.rowRange(row0, row1), disparity, occluded);
   }
+}
+
+void RobustStereoDetector::changeAgainst(const Prepared& live, const Prepared& reference, cv::Mat& change) {
+  const int h = live.z.rows;
+  const int w = live.z.cols;
+  matchRows(live, reference, 0, h);
   if ((params_.brightness_threshold > 0.0 || params_.colour_threshold > 0.0) && !reuse_gain_) {
     // Log ratio of every matched pair, at the live pixel.
-    for (int y = 0; y < live.rows; ++y) {
-      const auto* gr = grey_ref_.ptr<std::uint8_t>(y);
-      const auto* gl = grey_live_.ptr<std::uint8_t>(y);
+    for (int y = 0; y < h; ++y) {
+      const auto* gr = reference.grey.ptr<std::uint8_t>(y);
+      const auto* gl = live.grey.ptr<std::uint8_t>(y);
       const auto* d = disparity_.ptr<std::int16_t>(y);
       const auto* occ = occluded_.ptr<std::uint8_t>(y);
       auto* lr = log_ratio_.ptr<float>(y);
-      std::fill(lr, lr + live.cols, std::numeric_limits<float>::quiet_NaN());
-      for (int x = 0; x < live.cols; ++x) {
+      std::fill(lr, lr + w, std::numeric_limits<float>::quiet_NaN());
+      for (int x = 0; x < w; ++x) {
         if (occ[x] != 0) continue;
-        const int xl = wrapColumn(x - d[x], live.cols);
+        const int xl = wrapColumn(x - d[x], w);
         lr[xl] = kLogOffset[gl[xl]] - kLogOffset[gr[x]];
       }
     }
     estimateGain();
   }
-  if (live.channels() == 3) {
-    if (params_.chroma_neighbourhood) toChroma(planes_ref_, params_.chroma_min_sum, chroma_ref_);
-    scorePairs<3>(planes_ref_);
-  } else {
-    scorePairs<1>(planes_ref_);
-  }
+  if (live.planes.rows == 3 * h)
+    scorePairs<3>(live, reference, 0, h, false);
+  else
+    scorePairs<1>(live, reference, 0, h, false);
   boxMean(pair_score_, params_.score_window, column_sum_, score_);
-  if (change_out == nullptr) return;  // the score alone (the references' disagreement)
-  cv::Mat& change = *change_out;
-  change.create(live.size(), CV_8UC1);
+  change.create(live.z.size(), CV_8UC1);
   if (!hysteresis()) {
     cv::compare(score_, 1.0, change, cv::CMP_GT);
     return;
@@ -864,22 +887,97 @@ void RobustStereoDetector::changeAgainst(const cv::Mat& live, const cv::Mat& ref
   const auto grow = static_cast<float>(params_.grow_threshold);
   const bool colour = params_.colour_threshold > 0.0;
   if (colour) boxMean(pair_colour_, params_.score_window, column_sum_, colour_score_);
-  for (int y = 0; y < live.rows; ++y) {
+  for (int y = 0; y < h; ++y) {
     // The colour test on its window mean alone: requiring the pixel's own
     // pair as well trimmed the object's rim but dropped the live pixels the
     // DP left unmatched inside objects (measured: corridor total 0.13 ->
     // 0.20).
     if (colour)
-      growCandidates(score_.ptr<float>(y), colour_score_.ptr<float>(y), grow, live.cols,
-                     change.ptr<std::uint8_t>(y));
+      growCandidates(score_.ptr<float>(y), colour_score_.ptr<float>(y), grow, w, change.ptr<std::uint8_t>(y));
     else
-      growCandidates(score_.ptr<float>(y), grow, live.cols, change.ptr<std::uint8_t>(y));
+      growCandidates(score_.ptr<float>(y), grow, w, change.ptr<std::uint8_t>(y));
   }
 }
 
-void RobustStereoDetector::clean(const cv::Mat& combined, const cv::Mat& disagreement, cv::Mat& mask) {
+void RobustStereoDetector::disagreementRows(const Prepared& reference, const Prepared& other, int row0,
+                                            int row1, cv::Mat& disagreement) {
+  const int h = reference.z.rows;
+  const cv::Size size = reference.z.size();
+  disagreement.create(size, CV_8UC1);
+  disagreement_score_.create(size, CV_32FC1);
+  agreement_tmp_.create(size, CV_8UC1);  // views of these: compare() and the dilation allocate nothing
+  morph_tmp_.create(size, CV_8UC1);
+  // What rows [row0, row1] depend on: the dilation's rows, the window
+  // means' below them, and a row more for the DP's vertical presmoothing.
+  // Each stage cuts its window at the band's edges as at the image's, so
+  // the rows inside the margins are the whole image's bit for bit
+  // (RobustAnomaly.TheDisagreementOfSomeRowsIsTheWholeMapsThere).
+  const int margin = params_.agreement_dilate / 2 + params_.score_window / 2 + 1;
+  const bool any = row0 <= row1;  // none: no pixel may seed, the map is all 0
+  const int band0 = any ? std::max(0, row0 - margin) : 0;
+  const int band1 = any ? std::min(h, row1 + 1 + margin) : 0;
+  auto clearOutside = [&] {
+    for (int y = 0; y < h; ++y)
+      if (!any || y < row0 || y > row1)
+        std::fill_n(disagreement.ptr<std::uint8_t>(y), size.width, std::uint8_t{0});
+  };
+  if (!any) {
+    clearOutside();
+    return;
+  }
+  matchRows(other, reference, band0, band1);
+  // The score alone: no gain field (the colour test only grows blobs), no
+  // evidence; the live view's score_ and evidence_ stay as they are.
+  if (other.planes.rows == 3 * h)
+    scorePairs<3>(other, reference, band0, band1, true);
+  else
+    scorePairs<1>(other, reference, band0, band1, true);
+  cv::Mat score = disagreement_score_.rowRange(band0, band1);
+  boxMean(pair_score_.rowRange(band0, band1), params_.score_window, column_sum_, score);
+  cv::Mat above = agreement_tmp_.rowRange(band0, band1);
+  cv::compare(score, params_.agreement_threshold, above, cv::CMP_GT);
+  cv::Mat tmp = morph_tmp_.rowRange(band0, band1);
+  cv::Mat out = disagreement.rowRange(band0, band1);
+  squareMinMax<false>(above, params_.agreement_dilate, tmp, out);
+  clearOutside();  // the margins' rows too: their windows were cut at the band
+}
+
+void RobustStereoDetector::bracketedChange() {
+  const Prepared& live = prepared_[0];
+  reuse_gain_ = false;
+  changeAgainst(live, prepared_[2], change_other_);
+  // Both references were taught under the same light: the gain field of the
+  // live frame against the first serves the second (it was 10 % of the
+  // bracketed call's time).
+  reuse_gain_ = true;
+  if (hysteresis()) {
+    score_.copyTo(combined_);  // same size and type: no allocation
+    if (colourSeeds()) colour_score_.copyTo(combined_colour_);
+  }
+  changeAgainst(live, prepared_[1], change_);  // last, so score() is against the reference
+  reuse_gain_ = false;
+  // An anomaly differs from both references; what differs from one only is
+  // that reference's misalignment or parallax.
+  cv::bitwise_and(change_, change_other_, change_);
+  if (hysteresis())
+    for (int y = 0; y < combined_.rows; ++y) {
+      auto* c = combined_.ptr<float>(y);
+      const auto* s = score_.ptr<float>(y);
+      for (int x = 0; x < combined_.cols; ++x) c[x] = std::min(c[x], s[x]);
+      if (!colourSeeds()) continue;
+      auto* cc = combined_colour_.ptr<float>(y);
+      const auto* cs = colour_score_.ptr<float>(y);
+      for (int x = 0; x < combined_.cols; ++x) cc[x] = std::min(cc[x], cs[x]);
+    }
+}
+
+int RobustStereoDetector::seedRows() const {
+  return std::max(0, change_.rows - params_.ignore_bottom_rows);
+}
+
+void RobustStereoDetector::openCandidates(cv::Mat& mask) {
   mask.create(change_.size(), CV_8UC1);
-  const int seed_rows = std::max(0, change_.rows - params_.ignore_bottom_rows);  // rows that may seed
+  const int seed_rows = seedRows();  // rows that may seed
   if (!hysteresis() || !params_.grow_into_bottom_rows)
     for (int y = seed_rows; y < change_.rows; ++y)
       std::fill(change_.ptr<std::uint8_t>(y), change_.ptr<std::uint8_t>(y) + change_.cols, std::uint8_t{0});
@@ -889,6 +987,10 @@ void RobustStereoDetector::clean(const cv::Mat& combined, const cv::Mat& disagre
   } else {
     change_.copyTo(mask);
   }
+}
+
+void RobustStereoDetector::filterBlobs(const cv::Mat& combined, const cv::Mat& disagreement, cv::Mat& mask) {
+  const int seed_rows = seedRows();
   if (params_.min_blob_area <= 1 && !hysteresis()) return;
   const bool agreed = hysteresis() && !disagreement.empty();
   if (agreed)
@@ -965,14 +1067,24 @@ void RobustStereoDetector::clean(const cv::Mat& combined, const cv::Mat& disagre
 }
 
 void RobustStereoDetector::detect(const cv::Mat& live, const cv::Mat& reference, cv::Mat& mask) {
-  prepare(live, reference);
-  changeAgainst(live, reference, &change_);
+  CV_Assert(live.type() == reference.type() && live.size() == reference.size());
+  setUp(live);
+  prepareImage(live, prepared_[0], true, false);
+  prepareImage(reference, prepared_[1], false, true);
+  reuse_gain_ = false;
+  changeAgainst(prepared_[0], prepared_[1], change_);
   if (colourSeeds()) colour_score_.copyTo(combined_colour_);
-  clean(score_, cv::Mat(), mask);
+  openCandidates(mask);
+  filterBlobs(score_, cv::Mat(), mask);
 }
 
 void RobustStereoDetector::referenceDisagreement(const cv::Mat& reference, const cv::Mat& other_reference,
                                                  cv::Mat& disagreement) {
+  referenceDisagreementRows(reference, other_reference, 0, reference.rows - 1, disagreement);
+}
+
+void RobustStereoDetector::referenceDisagreementRows(const cv::Mat& reference, const cv::Mat& other_reference,
+                                                     int row0, int row1, cv::Mat& disagreement) {
   if (!agreement()) {
     disagreement.release();
     return;
@@ -980,52 +1092,63 @@ void RobustStereoDetector::referenceDisagreement(const cv::Mat& reference, const
   CV_Assert(other_reference.type() == reference.type() && other_reference.size() == reference.size());
   // The other reference in the live view's place: this method's own score
   // of what differs between the two taught views.
-  prepare(other_reference, reference);
-  reuse_gain_ = false;
-  changeAgainst(other_reference, reference, nullptr);  // its score only
-  agreement_tmp_.create(reference.size(), CV_8UC1);    // so that compare() does not allocate
-  cv::compare(score_, params_.agreement_threshold, agreement_tmp_, cv::CMP_GT);
-  squareMinMax<false>(agreement_tmp_, params_.agreement_dilate, morph_tmp_, disagreement);
+  setUp(reference);
+  prepareImage(reference, prepared_[1], false, true);
+  prepareImage(other_reference, prepared_[2], true, false);
+  disagreementRows(prepared_[1], prepared_[2], std::max(row0, 0), std::min(row1, reference.rows - 1),
+                   disagreement);
+}
+
+void RobustStereoDetector::prepareBracketed(const cv::Mat& live, const cv::Mat& reference,
+                                            const cv::Mat& other_reference, bool other_as_live) {
+  CV_Assert(live.type() == reference.type() && live.size() == reference.size());
+  CV_Assert(other_reference.type() == reference.type() && other_reference.size() == reference.size());
+  setUp(live);
+  prepareImage(live, prepared_[0], true, false);
+  prepareImage(reference, prepared_[1], false, true);
+  prepareImage(other_reference, prepared_[2], other_as_live, true);
 }
 
 void RobustStereoDetector::detectBracketed(const cv::Mat& live, const cv::Mat& reference,
                                            const cv::Mat& other_reference, cv::Mat& mask) {
-  referenceDisagreement(reference, other_reference, disagreement_);
-  detectBracketedGiven(live, reference, other_reference, disagreement_, mask);
+  if (!agreement()) {
+    detectBracketedGiven(live, reference, other_reference, cv::Mat(), mask);
+    return;
+  }
+  // Each image prepared once: the other reference is the live side of the
+  // references' disagreement too.
+  prepareBracketed(live, reference, other_reference, true);
+  bracketedChange();
+  openCandidates(mask);
+  // The disagreement only decides which pixels may seed: those above the
+  // agreed level in the opened candidates. Rows without one need none of
+  // it (in most frames, none at all): the map of just the rows from the
+  // first such pixel to the last keeps every blob's seeds as the whole
+  // map's (RobustAnomaly.SeedsOnlyWhereTheReferencesAgree compares the two).
+  const auto level = static_cast<float>(params_.agreed_seed_threshold);
+  int first = 0;  // rows [first, last]; none while last < first
+  int last = -1;
+  for (int y = 0; y < seedRows(); ++y) {
+    const auto* m = mask.ptr<std::uint8_t>(y);
+    const auto* c = combined_.ptr<float>(y);
+    bool any = false;
+    for (int x = 0; x < mask.cols; ++x) any |= (m[x] != 0) & (c[x] > level);
+    if (!any) continue;
+    if (last < first) first = y;
+    last = y;
+  }
+  disagreementRows(prepared_[1], prepared_[2], first, last, disagreement_);
+  filterBlobs(combined_, disagreement_, mask);
 }
 
 void RobustStereoDetector::detectBracketedGiven(const cv::Mat& live, const cv::Mat& reference,
                                                 const cv::Mat& other_reference, const cv::Mat& disagreement,
                                                 cv::Mat& mask) {
-  CV_Assert(other_reference.type() == reference.type() && other_reference.size() == reference.size());
   CV_Assert(disagreement.empty() || (disagreement.type() == CV_8UC1 && disagreement.size() == live.size()));
-  prepare(live, reference);
-  reuse_gain_ = false;
-  changeAgainst(live, other_reference, &change_other_);
-  // Both references were taught under the same light: the gain field of the
-  // live frame against the first serves the second (it was 10 % of the
-  // bracketed call's time).
-  reuse_gain_ = true;
-  if (hysteresis()) {
-    score_.copyTo(combined_);  // same size and type: no allocation
-    if (colourSeeds()) colour_score_.copyTo(combined_colour_);
-  }
-  changeAgainst(live, reference, &change_);  // last, so score() is against `reference`
-  reuse_gain_ = false;
-  // An anomaly differs from both references; what differs from one only is
-  // that reference's misalignment or parallax.
-  cv::bitwise_and(change_, change_other_, change_);
-  if (hysteresis())
-    for (int y = 0; y < combined_.rows; ++y) {
-      auto* c = combined_.ptr<float>(y);
-      const auto* s = score_.ptr<float>(y);
-      for (int x = 0; x < combined_.cols; ++x) c[x] = std::min(c[x], s[x]);
-      if (!colourSeeds()) continue;
-      auto* cc = combined_colour_.ptr<float>(y);
-      const auto* cs = colour_score_.ptr<float>(y);
-      for (int x = 0; x < combined_.cols; ++x) cc[x] = std::min(cc[x], cs[x]);
-    }
-  clean(combined_, agreement() ? disagreement : cv::Mat(), mask);
+  prepareBracketed(live, reference, other_reference, false);
+  bracketedChange();
+  openCandidates(mask);
+  filterBlobs(combined_, agreement() ? disagreement : cv::Mat(), mask);
 }
 
 }  // namespace vigil::dsp

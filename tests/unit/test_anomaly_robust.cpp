@@ -214,6 +214,45 @@ TEST(RobustAnomaly, SeedsOnlyWhereTheReferencesAgree) {
   EXPECT_GE(recall(mask, disagree), 0.5) << "without the agreement rule it is found";
 }
 
+TEST(RobustAnomaly, TheDisagreementOfSomeRowsIsTheWholeMapsThere) {
+  // detectBracketed computes the references' disagreement only in the rows
+  // where a pixel may seed, on the rows those depend on (the dilation, the
+  // window means, the DP's vertical presmoothing): there it must be the
+  // whole map bit for bit, whichever rows, at the image's edges too.
+  const cv::Mat scene = texture({kW, kH}, 5, 1.5);
+  cv::Mat other = withBox(roll(scene, 14), cv::Rect(100, 20, 60, 50), 93);
+  other = withBox(other, cv::Rect(300, 60, 80, 60), 96);
+  other = withBox(other, cv::Rect(500, 0, 40, 12), 97);
+  RobustStereoDetector detector = makeRobust();
+  cv::Mat whole, rows;
+  detector.referenceDisagreement(scene, other, whole);
+  ASSERT_GT(cv::countNonZero(whole), 0);
+  for (const auto& [row0, row1] :
+       {std::pair{0, kH - 1}, std::pair{0, 0}, std::pair{3, 9}, std::pair{17, 17}, std::pair{22, 75},
+        std::pair{66, 70}, std::pair{100, kH - 1}, std::pair{kH - 1, kH - 1}}) {
+    detector.referenceDisagreementRows(scene, other, row0, row1, rows);
+    ASSERT_EQ(rows.size(), whole.size());
+    EXPECT_EQ(cv::countNonZero(rows.rowRange(row0, row1 + 1) != whole.rowRange(row0, row1 + 1)), 0)
+        << "rows " << row0 << ".." << row1;
+    EXPECT_EQ(cv::countNonZero(rows.rowRange(0, row0)) + cv::countNonZero(rows.rowRange(row1 + 1, kH)), 0)
+        << "0 outside rows " << row0 << ".." << row1;
+  }
+  detector.referenceDisagreementRows(scene, other, 5, 4, rows);  // no rows
+  EXPECT_EQ(cv::countNonZero(rows), 0);
+
+  // And so detectBracketed's mask is the one the whole map gives, for
+  // objects at any height, beside the disagreement or in it.
+  for (const cv::Rect& object :
+       {cv::Rect(400, 40, 60, 48), cv::Rect(110, 60, 60, 40), cv::Rect(290, 50, 30, 30),
+        cv::Rect(600, 0, 40, 20), cv::Rect(200, 100, 50, 28)}) {
+    const cv::Mat live = withBox(roll(scene, 7), object, 94);
+    cv::Mat mask, given;
+    detector.detectBracketed(live, scene, other, mask);
+    detector.detectBracketedGiven(live, scene, other, whole, given);
+    EXPECT_EQ(cv::countNonZero(mask != given), 0) << "object at " << object;
+  }
+}
+
 TEST(RobustAnomaly, AnObjectAcrossTheSeamIsOneBlob) {
   // The panorama's last column is next to its first: a small object there
   // is found as it is anywhere else (cut at the border, each part fell
@@ -296,6 +335,18 @@ TEST(RobustAnomaly, NoAllocationPerFrame) {
     vigil::test::AllocationScope scope;
     for (int i = 0; i < 5; ++i) detector.detectBracketed(live, reference, other, mask);
     EXPECT_EQ(scope.count(), 0U) << "detectBracketed";
+  }
+  {
+    // The rows of the references' disagreement it computes differ from
+    // frame to frame: views of buffers sized once.
+    const cv::Mat high = withBox(roll(reference, 3), cv::Rect(100, 4, 40, 20), 93);
+    vigil::test::AllocationScope scope;
+    for (int i = 0; i < 5; ++i) {
+      detector.detectBracketed(high, reference, other, mask);
+      detector.detectBracketed(reference, reference, other, mask);  // nothing may seed
+      detector.detectBracketed(live, reference, other, mask);
+    }
+    EXPECT_EQ(scope.count(), 0U) << "detectBracketed, other rows";
   }
   cv::Mat disagreement;
   detector.referenceDisagreement(reference, other, disagreement);

@@ -24,6 +24,7 @@
 //  5. A morphological opening and a minimum connected-blob area, so that an
 //     anomaly-free frame gives an empty mask (a false-alarm image is any
 //     flagged pixel).
+#include <array>
 #include <cstdint>
 #include <optional>
 #include <string_view>
@@ -202,7 +203,9 @@ class RobustStereoDetector final : public AnomalyDetector {
   // anomalous.
   void detect(const cv::Mat& live, const cv::Mat& reference, cv::Mat& mask) override;
   // As detect(), flagging only what differs from both references; seeds
-  // where they agree (agreement_threshold), their disagreement computed here.
+  // where they agree (agreement_threshold), their disagreement computed here
+  // (in the rows where a pixel may seed: the same mask as
+  // detectBracketedGiven with the whole map).
   void detectBracketed(const cv::Mat& live, const cv::Mat& reference, const cv::Mat& other_reference,
                        cv::Mat& mask) override;
   // The same with the references' disagreement given (referenceDisagreement
@@ -214,6 +217,11 @@ class RobustStereoDetector final : public AnomalyDetector {
   // agreement_threshold); empty when agreement_threshold is 0.
   void referenceDisagreement(const cv::Mat& reference, const cv::Mat& other_reference,
                              cv::Mat& disagreement) override;
+  // The same map in rows [row0, row1] only, 0 elsewhere, computed on just
+  // the rows those depend on: what detectBracketed computes for the rows
+  // in which a pixel may seed.
+  void referenceDisagreementRows(const cv::Mat& reference, const cv::Mat& other_reference, int row0, int row1,
+                                 cv::Mat& disagreement);
   // Sets D (clamped to 1..255); takes effect at the next detect().
   void setMaxDisparity(int pixels) override;
 
@@ -225,31 +233,34 @@ class RobustStereoDetector final : public AnomalyDetector {
 
  private:
   RobustAnomalyParams params_;
-  // Azimuth wrap: the DP's inputs extended by wrap_ columns either side and
-  // its output before cropping.
+  // Azimuth wrap: the DP's inputs extended by wrap_ columns either side
+  // (Prepared::wrapped) and its output before cropping.
   int wrap_ = 0;
-  cv::Mat wrap_live_;
-  cv::Mat wrap_ref_;
   cv::Mat wrap_disparity_;
   cv::Mat wrap_occluded_;
   DpStereo stereo_;
   int active_max_disparity_ = 0;               // the D stereo_ was built with; 0 = not yet
   std::optional<PatchNormaliser> normaliser_;  // built at the first size
-  // Per frame, reused: grey and normalised live image, the same for the
-  // reference being compared, the DP's output, the score and the masks.
-  cv::Mat grey_;
-  cv::Mat z_live_;
-  cv::Mat z_ref_;
-  cv::Mat z8_live_;
-  cv::Mat z8_ref_;
-  cv::Mat grey_live_;
-  cv::Mat grey_ref_;
-  cv::Mat contrast_live_;  // the texture term's local contrast (texture_threshold > 0 only)
-  cv::Mat contrast_ref_;
-  cv::Mat log_ratio_;        // CV_32FC1, live coordinates; NaN where unmatched
-  cv::Mat gain_;             // CV_32FC1, the lighting's share of log_ratio_
-  bool reuse_gain_ = false;  // detectBracketed's second reference: gain_ and gain_k_ as they are
-  cv::Mat gain_k_;           // CV_32FC1, e^-G (bilinear between the cells' e^-G)
+  // One image as the stages read it, prepared once per call however many
+  // comparisons it takes part in: detectBracketed prepares the live view,
+  // the reference and the other reference once each, the other reference
+  // serving both as a reference of the live view and as the live side of
+  // the references' disagreement.
+  struct Prepared {
+    cv::Mat planes;    // CV_8UC1: the colour channels as planes, rows c * height + y
+    cv::Mat grey;      // CV_8UC1
+    cv::Mat z;         // CV_32FC1: patch-normalised grey
+    cv::Mat z8;        // the DP's 8-bit input, 128 + z_scale * z
+    cv::Mat contrast;  // the texture term's local contrast (texture_threshold > 0 only)
+    cv::Mat wrapped;   // z8 extended across the seam (azimuth wrap only)
+    cv::Mat packed;    // live side: CV_32SC1, the pixel in a word, B | G << 8 | R << 16 (or grey)
+    cv::Mat chroma;    // reference side: CV_32FC1 chromaticity planes, as planes (chroma_neighbourhood)
+  };
+  std::array<Prepared, 3> prepared_;  // the live view, the reference, the other reference
+  cv::Mat log_ratio_;                 // CV_32FC1, live coordinates; NaN where unmatched
+  cv::Mat gain_;                      // CV_32FC1, the lighting's share of log_ratio_
+  bool reuse_gain_ = false;           // detectBracketed's second reference: gain_ and gain_k_ as they are
+  cv::Mat gain_k_;                    // CV_32FC1, e^-G (bilinear between the cells' e^-G)
   std::vector<float> cell_values_;
   std::vector<float> cell_median_;
   std::vector<float> cell_gain_;
@@ -267,10 +278,6 @@ class RobustStereoDetector final : public AnomalyDetector {
   cv::Mat pair_colour_;   // the colour test's score per pair (hysteresis only)
   cv::Mat colour_score_;  // its window mean
   cv::Mat score_;
-  cv::Mat planes_live_;  // CV_8UC1: the colour channels as planes, rows c * height + y
-  cv::Mat planes_ref_;
-  cv::Mat packed_live_;  // CV_32SC1: the live pixel packed in a word, B | G << 8 | R << 16 (or grey)
-  cv::Mat chroma_ref_;   // CV_32FC1 chromaticity planes, as planes_ref_ (chroma_neighbourhood only)
   // scorePairs' rows in reference order: the live side gathered through the
   // disparities, and the scores before they are scattered back.
   enum PairSlot {
@@ -291,7 +298,8 @@ class RobustStereoDetector final : public AnomalyDetector {
   cv::Mat combined_colour_;              // the same for the colour score
   cv::Mat change_;
   cv::Mat change_other_;
-  cv::Mat disagreement_;  // detectBracketed's own referenceDisagreement
+  cv::Mat disagreement_;        // detectBracketed's own referenceDisagreement
+  cv::Mat disagreement_score_;  // the references' score (score_ stays the live view's)
   cv::Mat agreement_tmp_;
   cv::Mat opened_;
   cv::Mat evidence_;  // CV_8UC1, live coordinates: structure or colour changed
@@ -301,25 +309,48 @@ class RobustStereoDetector final : public AnomalyDetector {
   std::vector<std::int32_t> blob_pixels_;
 
   RobustStereoDetector(const RobustAnomalyParams& params, DpStereo stereo);
-  void prepare(const cv::Mat& live, const cv::Mat& reference);
-  void normalise(const cv::Mat& image, cv::Mat& planes, cv::Mat& grey, cv::Mat& z, cv::Mat& z8,
-                 cv::Mat& contrast);
-  // The per-pair scores of live against the reference last normalised
-  // (pair_score_, pair_colour_, evidence_).
+  // The stereo range, the seam's columns and every buffer at the image's
+  // size (allocates at the first size only).
+  void setUp(const cv::Mat& image);
+  // Planes, grey, normalisation and the DP's input of one image, with what
+  // its side reads: the packed pixels (live side), the chromaticity
+  // (reference side).
+  void prepareImage(const cv::Mat& image, Prepared& out, bool live_side, bool reference_side);
+  // The DP of rows [row0, row1) of live against reference (reference left,
+  // docs/algorithms.md §6): disparity_, occluded_ in those rows.
+  void matchRows(const Prepared& live, const Prepared& reference, int row0, int row1);
+  // The per-pair scores of rows [row0, row1) (pair_score_, and unless
+  // score_only pair_colour_ and evidence_).
   template <int C>
-  void scorePairs(const cv::Mat& reference_planes);
+  void scorePairs(const Prepared& live, const Prepared& reference, int row0, int row1, bool score_only);
   void estimateGain();
-  // The score of live against one reference (score_) and, unless
-  // change_out is null, the change mask (before cleaning).
-  void changeAgainst(const cv::Mat& live, const cv::Mat& reference, cv::Mat* change_out);
+  // The score of live against one reference (score_) and the change mask
+  // (before cleaning).
+  void changeAgainst(const Prepared& live, const Prepared& reference, cv::Mat& change);
+  // Both references' score (other as the live view against reference) and
+  // from it the disagreement, valid in rows [row0, row1] (the rest 0): the
+  // DP, the scores and their window means on just the rows those depend on.
+  void disagreementRows(const Prepared& reference, const Prepared& other, int row0, int row1,
+                        cv::Mat& disagreement);
+  // The three images of a bracketed call, the other reference's live side
+  // too when it is compared with the reference.
+  void prepareBracketed(const cv::Mat& live, const cv::Mat& reference, const cv::Mat& other_reference,
+                        bool other_as_live);
+  // Live against both references: score_ (against reference), combined_
+  // (the smaller of both), change_ (changed against both).
+  void bracketedChange();
   bool hysteresis() const { return params_.seed_threshold > 0.0; }
   bool colourSeeds() const {
     return hysteresis() && params_.colour_threshold > 0.0 && params_.colour_seed_threshold > 0.0;
   }
-  // Opening, bottom rows, blob filter; `combined` is the score the seeds
+  // The candidates opened into mask (the bottom rows cleared unless
+  // blobs may grow into them).
+  void openCandidates(cv::Mat& mask);
+  int seedRows() const;  // the rows that may seed (above ignore_bottom_rows)
+  // The blob filter on the opened mask; `combined` is the score the seeds
   // are taken from (hysteresis only); with a non-empty `disagreement` the
   // seeds are the agreed ones (agreement_threshold).
-  void clean(const cv::Mat& combined, const cv::Mat& disagreement, cv::Mat& mask);
+  void filterBlobs(const cv::Mat& combined, const cv::Mat& disagreement, cv::Mat& mask);
   bool agreement() const { return hysteresis() && params_.agreement_threshold > 0.0; }
 };
 
