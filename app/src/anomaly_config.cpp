@@ -71,7 +71,9 @@ void readRobust(Reader& rd, const toml::table& t, dsp::RobustAnomalyParams& p) {
                              "wrap_columns",          "texture_threshold",
                              "texture_offset",        "texture_floor",
                              "agreement_threshold",   "agreement_dilate",
-                             "agreed_seed_threshold", "agreed_min_seed_pixels"});
+                             "agreed_seed_threshold", "agreed_min_seed_pixels",
+                             "upright_min_aspect",    "upright_min_rows",
+                             "upright_min_mean"});
   p.max_disparity = rd.integer(t, "robust", "max_disparity", 0, p.max_disparity);
   p.normalise.window = rd.integer(t, "robust", "normalise_window", 1, p.normalise.window);
   p.normalise.sigma_floor = toFloat(rd.number(t, "robust", "normalise_sigma_floor", p.normalise.sigma_floor));
@@ -108,6 +110,9 @@ void readRobust(Reader& rd, const toml::table& t, dsp::RobustAnomalyParams& p) {
   p.agreement_dilate = rd.integer(t, "robust", "agreement_dilate", 1, p.agreement_dilate);
   p.agreed_seed_threshold = rd.number(t, "robust", "agreed_seed_threshold", p.agreed_seed_threshold);
   p.agreed_min_seed_pixels = rd.integer(t, "robust", "agreed_min_seed_pixels", 1, p.agreed_min_seed_pixels);
+  p.upright_min_aspect = rd.number(t, "robust", "upright_min_aspect", p.upright_min_aspect);
+  p.upright_min_rows = rd.integer(t, "robust", "upright_min_rows", 1, p.upright_min_rows);
+  p.upright_min_mean = rd.number(t, "robust", "upright_min_mean", p.upright_min_mean);
 }
 
 void readTracker(Reader& rd, const toml::table& t, dsp::ParticleTrackerParams& p, int& targets) {

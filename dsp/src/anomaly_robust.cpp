@@ -600,6 +600,14 @@ Expected<RobustStereoDetector> RobustStereoDetector::create(const RobustAnomalyP
   if (params.agreed_min_seed_pixels < 1)
     return makeError("agreed minimum seed pixels must be >= 1, got " +
                      std::to_string(params.agreed_min_seed_pixels));
+  if (!(params.upright_min_aspect >= 0.0 && params.upright_min_aspect <= 100.0))
+    return makeError("upright minimum aspect must be in [0, 100] (0 = off), got " +
+                     std::to_string(params.upright_min_aspect));
+  if (params.upright_min_rows < 1)
+    return makeError("upright minimum rows must be >= 1, got " + std::to_string(params.upright_min_rows));
+  if (!(params.upright_min_mean >= 0.0 && params.upright_min_mean <= 100.0))
+    return makeError("upright minimum mean score must be in [0, 100], got " +
+                     std::to_string(params.upright_min_mean));
   if (!(params.texture_threshold >= 0.0 && params.texture_threshold <= 10.0))
     return makeError("texture threshold must be in [0, 10] (0 = off), got " +
                      std::to_string(params.texture_threshold));
@@ -989,6 +997,37 @@ void RobustStereoDetector::openCandidates(cv::Mat& mask) {
   }
 }
 
+bool RobustStereoDetector::upright(const cv::Mat& combined, int w) const {
+  if (params_.upright_min_aspect <= 0.0 || blob_pixels_.empty()) return false;
+  // Rows and columns spanned; across the seam the columns also counted
+  // from the panorama's middle, the narrower span being the blob's.
+  int y0 = std::numeric_limits<int>::max();
+  int y1 = -1;
+  int x0 = std::numeric_limits<int>::max();
+  int x1 = -1;
+  int u0 = std::numeric_limits<int>::max();
+  int u1 = -1;
+  double sum = 0.0;
+  const auto* c = combined.ptr<float>(0);
+  for (const int p : blob_pixels_) {
+    const int x = p % w;
+    const int y = p / w;
+    const int u = (x + w / 2) % w;
+    y0 = std::min(y0, y);
+    y1 = std::max(y1, y);
+    x0 = std::min(x0, x);
+    x1 = std::max(x1, x);
+    u0 = std::min(u0, u);
+    u1 = std::max(u1, u);
+    sum += c[p];
+  }
+  const int rows = y1 - y0 + 1;
+  const int columns = (params_.azimuth_wrap ? std::min(x1 - x0, u1 - u0) : x1 - x0) + 1;
+  return rows >= params_.upright_min_rows &&
+         static_cast<double>(rows) >= params_.upright_min_aspect * static_cast<double>(columns) &&
+         sum >= params_.upright_min_mean * static_cast<double>(blob_pixels_.size());
+}
+
 void RobustStereoDetector::filterBlobs(const cv::Mat& combined, const cv::Mat& disagreement, cv::Mat& mask) {
   const int seed_rows = seedRows();
   if (params_.min_blob_area <= 1 && !hysteresis()) return;
@@ -1058,8 +1097,12 @@ void RobustStereoDetector::filterBlobs(const cv::Mat& combined, const cv::Mat& d
     }
     const auto area = static_cast<int>(blob_pixels_.size());
     const int min_seeds = agreed ? params_.agreed_min_seed_pixels : params_.min_seed_pixels;
+    // Upright blobs with both references only: with one (detect()) the
+    // parallax of a real stereo pair leaves upright blobs too (Tsukuba's:
+    // 200 px more beyond the pasted box, MiddleburyPastedBoxIsPartlyFound).
+    const bool seeded = !hysteresis() || seeds >= min_seeds || (agreed && upright(combined, w));
     const bool keep =
-        area >= params_.min_blob_area && (!hysteresis() || seeds >= min_seeds) &&
+        area >= params_.min_blob_area && seeded &&
         static_cast<double>(evidence) >= params_.min_evidence_fraction * static_cast<double>(area);
     for (const int p : blob_pixels_) m[p] = keep ? 2 : 0;
   }

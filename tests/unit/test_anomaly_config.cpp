@@ -80,6 +80,13 @@ TEST(AnomalyConfig, ShippedFileEqualsTheBuiltInDefaults) {
   EXPECT_DOUBLE_EQ(b.texture_threshold, db.texture_threshold);
   EXPECT_DOUBLE_EQ(b.texture_offset, db.texture_offset);
   EXPECT_DOUBLE_EQ(b.texture_floor, db.texture_floor);
+  EXPECT_DOUBLE_EQ(b.agreement_threshold, db.agreement_threshold);
+  EXPECT_EQ(b.agreement_dilate, db.agreement_dilate);
+  EXPECT_DOUBLE_EQ(b.agreed_seed_threshold, db.agreed_seed_threshold);
+  EXPECT_EQ(b.agreed_min_seed_pixels, db.agreed_min_seed_pixels);
+  EXPECT_DOUBLE_EQ(b.upright_min_aspect, db.upright_min_aspect);
+  EXPECT_EQ(b.upright_min_rows, db.upright_min_rows);
+  EXPECT_DOUBLE_EQ(b.upright_min_mean, db.upright_min_mean);
   EXPECT_EQ(r->tracker.particles, d.tracker.particles);
   EXPECT_EQ(r->tracker.window, d.tracker.window);
   EXPECT_DOUBLE_EQ(r->tracker.roulette_fraction, d.tracker.roulette_fraction);

@@ -273,6 +273,34 @@ TEST(RobustAnomaly, AnObjectAcrossTheSeamIsOneBlob) {
   EXPECT_EQ(cv::countNonZero(seam(cv::Rect(20, 0, kW - 40, kH))), 0);
 }
 
+TEST(RobustAnomaly, AnUprightBlobNeedsNoSeeds) {
+  // A far person scores too little for seeds but is upright; the DP's
+  // residue lies along the rows. With seeds out of reach (agreed seed level
+  // 50), an upright object is found by its shape alone, also across the
+  // seam, and one lying on its side is not.
+  const cv::Mat scene = texture({kW, kH}, 5, 1.5);
+  const cv::Mat other = roll(scene, 14);
+  RobustAnomalyParams params;
+  params.agreed_seed_threshold = 50.0;
+  RobustStereoDetector detector = makeRobust(params);
+  const cv::Rect standing(300, 40, 8, 30);
+  const cv::Rect lying(500, 60, 30, 8);
+  const cv::Mat live = withBox(withBox(roll(scene, 7), standing, 95), lying, 96);
+  cv::Mat mask;
+  detector.detectBracketed(live, scene, other, mask);
+  EXPECT_GE(recall(mask, standing), 0.8);
+  EXPECT_EQ(cv::countNonZero(mask(lying)), 0);
+  EXPECT_LE(outside(mask, standing), standing.area() / 2 + 2 * standing.height * 2);
+  // The same scene turned so that the standing object straddles the seam.
+  cv::Mat seam;
+  detector.detectBracketed(roll(live, 304), roll(scene, 304), roll(other, 304), seam);
+  EXPECT_EQ(cv::countNonZero(seam), cv::countNonZero(mask)) << "across the seam";
+  // Off: nothing (no seeds).
+  params.upright_min_aspect = 0.0;
+  makeRobust(params).detectBracketed(live, scene, other, mask);
+  EXPECT_EQ(cv::countNonZero(mask), 0);
+}
+
 TEST(RobustAnomaly, GreyInputWorksToo) {
   RobustStereoDetector detector = makeRobust();
   cv::Mat grey;
@@ -307,6 +335,9 @@ TEST(RobustAnomaly, RejectsBadParameters) {
   EXPECT_TRUE(rejects([](RobustAnomalyParams& p) { p.agreement_dilate = 4; }));
   EXPECT_TRUE(rejects([](RobustAnomalyParams& p) { p.agreed_seed_threshold = 0.5; }));  // below growth
   EXPECT_TRUE(rejects([](RobustAnomalyParams& p) { p.agreed_min_seed_pixels = 0; }));
+  EXPECT_TRUE(rejects([](RobustAnomalyParams& p) { p.upright_min_aspect = -1.0; }));
+  EXPECT_TRUE(rejects([](RobustAnomalyParams& p) { p.upright_min_rows = 0; }));
+  EXPECT_TRUE(rejects([](RobustAnomalyParams& p) { p.upright_min_mean = -0.5; }));
   EXPECT_FALSE(rejects([](RobustAnomalyParams&) {}));
 }
 

@@ -166,6 +166,20 @@ struct RobustAnomalyParams {
   int agreement_dilate = 5;
   double agreed_seed_threshold = 1.5;
   int agreed_min_seed_pixels = 5;
+  // An upright blob is kept without seeds (ours; detectBracketed with the
+  // references' agreement): at least upright_min_rows tall and
+  // upright_min_aspect times as tall as wide (across the seam), its mean
+  // score at least upright_min_mean. A person is about three times as tall
+  // as wide at any range; the per-row DP explains the horizontal parallax
+  // of vertical edges, and what it leaves behind lies along the rows (floor
+  // patterns, shelf edges seen 35 cm apart). Measured on the simulated
+  // exports (docs/anomaly.md "Upright blobs"): of the 14215 candidate blobs
+  // after the opening, none false was upright at 2 / 15 rows / 0.8 in an
+  // anomaly-free frame, while the lab's far walker (6-9 px wide, scores
+  // 1.2-1.4) was, from the patrol's first frame. 0 = off.
+  double upright_min_aspect = 2.0;
+  int upright_min_rows = 15;
+  double upright_min_mean = 0.8;
   // Rows at the bottom of the panorama left out (0 = none): the floor right
   // around the robot, where the parallax of a patterned floor exceeds any
   // disparity bound and nothing the robot must report is only there.
@@ -347,6 +361,8 @@ class RobustStereoDetector final : public AnomalyDetector {
   // blobs may grow into them).
   void openCandidates(cv::Mat& mask);
   int seedRows() const;  // the rows that may seed (above ignore_bottom_rows)
+  // Whether the blob in blob_pixels_ is upright (upright_min_aspect).
+  bool upright(const cv::Mat& combined, int w) const;
   // The blob filter on the opened mask; `combined` is the score the seeds
   // are taken from (hysteresis only); with a non-empty `disagreement` the
   // seeds are the agreed ones (agreement_threshold).
