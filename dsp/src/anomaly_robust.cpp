@@ -1169,6 +1169,7 @@ void RobustStereoDetector::detectBracketed(const cv::Mat& live, const cv::Mat& r
   // first such pixel to the last keeps every blob's seeds as the whole
   // map's (RobustAnomaly.SeedsOnlyWhereTheReferencesAgree compares the two).
   const auto level = static_cast<float>(params_.agreed_seed_threshold);
+  const auto colour_level = static_cast<float>(params_.colour_seed_threshold);
   int first = 0;  // rows [first, last]; none while last < first
   int last = -1;
   for (int y = 0; y < seedRows(); ++y) {
@@ -1176,6 +1177,10 @@ void RobustStereoDetector::detectBracketed(const cv::Mat& live, const cv::Mat& r
     const auto* c = combined_.ptr<float>(y);
     bool any = false;
     for (int x = 0; x < mask.cols; ++x) any |= (m[x] != 0) & (c[x] > level);
+    if (colourSeeds()) {  // filterBlobs' other seed
+      const auto* cc = combined_colour_.ptr<float>(y);
+      for (int x = 0; x < mask.cols; ++x) any |= (m[x] != 0) & (cc[x] > colour_level);
+    }
     if (!any) continue;
     if (last < first) first = y;
     last = y;

@@ -241,16 +241,22 @@ TEST(RobustAnomaly, TheDisagreementOfSomeRowsIsTheWholeMapsThere) {
   EXPECT_EQ(cv::countNonZero(rows), 0);
 
   // And so detectBracketed's mask is the one the whole map gives, for
-  // objects at any height, beside the disagreement or in it.
-  for (const cv::Rect& object :
-       {cv::Rect(400, 40, 60, 48), cv::Rect(110, 60, 60, 40), cv::Rect(290, 50, 30, 30),
-        cv::Rect(600, 0, 40, 20), cv::Rect(200, 100, 50, 28)}) {
-    const cv::Mat live = withBox(roll(scene, 7), object, 94);
-    cv::Mat mask, given;
-    detector.detectBracketed(live, scene, other, mask);
-    detector.detectBracketedGiven(live, scene, other, whole, given);
-    EXPECT_EQ(cv::countNonZero(mask != given), 0) << "object at " << object;
-  }
+  // objects at any height, beside the disagreement or in it; with colour
+  // seeds too (they may seed where the structure does not).
+  RobustAnomalyParams colour_seeds;
+  colour_seeds.colour_seed_threshold = 1.5;
+  colour_seeds.agreed_seed_threshold = 50.0;  // colour alone seeds
+  RobustStereoDetector with_colour_seeds = makeRobust(colour_seeds);
+  for (RobustStereoDetector* d : {&detector, &with_colour_seeds})
+    for (const cv::Rect& object :
+         {cv::Rect(400, 40, 60, 48), cv::Rect(110, 60, 60, 40), cv::Rect(290, 50, 30, 30),
+          cv::Rect(600, 0, 40, 20), cv::Rect(200, 100, 50, 28), cv::Rect(105, 25, 40, 30)}) {
+      const cv::Mat live = withBox(roll(scene, 7), object, 94);
+      cv::Mat mask, given;
+      d->detectBracketed(live, scene, other, mask);
+      d->detectBracketedGiven(live, scene, other, whole, given);
+      EXPECT_EQ(cv::countNonZero(mask != given), 0) << "object at " << object;
+    }
 }
 
 TEST(RobustAnomaly, AnObjectAcrossTheSeamIsOneBlob) {
