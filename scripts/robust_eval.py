@@ -41,4 +41,7 @@ for s in sets[1:]:
     extra=f' total={fp+fn:.3f} FP={fp:.3f} FN={fn:.3f}' if n else ''
     print(f'{s:22s} FA={fa}/{nz} ({100*fa/max(1,nz):.1f}%){extra}')
     line.append(f'{fa}')
+ms=sorted(i['ms'] for r in res.values() for i in r['images'])
+q=lambda f: ms[min(len(ms)-1,int(f*(len(ms)-1)))]
+print(f'time per image over all {len(ms)} images: median {q(0.5):.2f} ms, 90th percentile {q(0.9):.2f}, 99th {q(0.99):.2f}')
 print('SUMMARY',tag,' '.join(line))

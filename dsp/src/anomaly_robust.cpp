@@ -979,6 +979,11 @@ void RobustStereoDetector::bracketedChange() {
     }
 }
 
+bool RobustStereoDetector::scoresAsSeed(const float* combined, int p, float level) const {
+  return combined[p] > level || (colourSeeds() && combined_colour_.ptr<float>(0)[p] >
+                                                      static_cast<float>(params_.colour_seed_threshold));
+}
+
 int RobustStereoDetector::seedRows() const {
   return std::max(0, change_.rows - params_.ignore_bottom_rows);
 }
@@ -1082,18 +1087,13 @@ void RobustStereoDetector::filterBlobs(const cv::Mat& combined, const cv::Mat& d
       const auto* c = combined.ptr<float>(0);
       CV_Assert(combined.isContinuous());
       const int seed_end = seed_rows * w;
-      const auto colour_seed = static_cast<float>(params_.colour_seed_threshold);
-      const float* cc = colourSeeds() ? combined_colour_.ptr<float>(0) : nullptr;
       // With the references' disagreement, seeds only where they agree:
       // there a difference from both is not parallax that the pair itself
       // already shows.
       const std::uint8_t* dis = agreed ? disagreement.data : nullptr;
       const float level = agreed ? static_cast<float>(params_.agreed_seed_threshold) : seed;
       for (const int p : blob_pixels_)
-        seeds += p < seed_end && (dis == nullptr || dis[p] == 0) &&
-                         (c[p] > level || (cc != nullptr && cc[p] > colour_seed))
-                     ? 1
-                     : 0;
+        seeds += p < seed_end && (dis == nullptr || dis[p] == 0) && scoresAsSeed(c, p, level) ? 1 : 0;
     }
     const auto area = static_cast<int>(blob_pixels_.size());
     const int min_seeds = agreed ? params_.agreed_min_seed_pixels : params_.min_seed_pixels;
@@ -1169,18 +1169,14 @@ void RobustStereoDetector::detectBracketed(const cv::Mat& live, const cv::Mat& r
   // first such pixel to the last keeps every blob's seeds as the whole
   // map's (RobustAnomaly.SeedsOnlyWhereTheReferencesAgree compares the two).
   const auto level = static_cast<float>(params_.agreed_seed_threshold);
-  const auto colour_level = static_cast<float>(params_.colour_seed_threshold);
+  const auto* c = combined_.ptr<float>(0);
+  CV_Assert(combined_.isContinuous() && mask.isContinuous());
   int first = 0;  // rows [first, last]; none while last < first
   int last = -1;
   for (int y = 0; y < seedRows(); ++y) {
-    const auto* m = mask.ptr<std::uint8_t>(y);
-    const auto* c = combined_.ptr<float>(y);
     bool any = false;
-    for (int x = 0; x < mask.cols; ++x) any |= (m[x] != 0) & (c[x] > level);
-    if (colourSeeds()) {  // filterBlobs' other seed
-      const auto* cc = combined_colour_.ptr<float>(y);
-      for (int x = 0; x < mask.cols; ++x) any |= (m[x] != 0) & (cc[x] > colour_level);
-    }
+    for (int p = y * mask.cols; p < (y + 1) * mask.cols; ++p)
+      any |= mask.data[p] != 0 && scoresAsSeed(c, p, level);
     if (!any) continue;
     if (last < first) first = y;
     last = y;

@@ -361,6 +361,10 @@ class RobustStereoDetector final : public AnomalyDetector {
   // blobs may grow into them).
   void openCandidates(cv::Mat& mask);
   int seedRows() const;  // the rows that may seed (above ignore_bottom_rows)
+  // Whether pixel p scores as a seed at `level` (or by its colour score,
+  // colour_seed_threshold): filterBlobs' test, and detectBracketed's for
+  // the rows of the disagreement it computes.
+  bool scoresAsSeed(const float* combined, int p, float level) const;
   // Whether the blob in blob_pixels_ is upright (upright_min_aspect).
   bool upright(const cv::Mat& combined, int w) const;
   // The blob filter on the opened mask; `combined` is the score the seeds
