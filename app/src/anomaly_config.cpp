@@ -138,15 +138,18 @@ void readTracker(Reader& rd, const toml::table& t, dsp::ParticleTrackerParams& p
 }
 
 void readGate(Reader& rd, const toml::table& t, dsp::TrackGateParams& p) {
-  rd.checkKeys(
-      t, "gate",
-      {"min_weight_share", "min_anomaly_pixels", "saturated_window_pixels", "confirm_frames", "lose_frames"});
+  rd.checkKeys(t, "gate",
+               {"min_weight_share", "min_anomaly_pixels", "saturated_window_pixels", "confirm_frames",
+                "confirm_window", "lose_frames"});
   p.min_weight_share = toFloat(rd.number(t, "gate", "min_weight_share", p.min_weight_share));
   if (p.min_weight_share < 0.0f || p.min_weight_share >= 1.0f)
     rd.fail(rd.regionOf(t, "min_weight_share"), "'gate.min_weight_share' must be in [0, 1)");
   p.min_anomaly_pixels = rd.integer(t, "gate", "min_anomaly_pixels", 1, p.min_anomaly_pixels);
   p.saturated_window_pixels = rd.integer(t, "gate", "saturated_window_pixels", 1, p.saturated_window_pixels);
   p.confirm_frames = rd.integer(t, "gate", "confirm_frames", 1, p.confirm_frames);
+  p.confirm_window = rd.integer(t, "gate", "confirm_window", 1, p.confirm_window);
+  if (t.contains("confirm_window") && (p.confirm_window < p.confirm_frames || p.confirm_window > 32))
+    rd.fail(rd.regionOf(t, "confirm_window"), "'gate.confirm_window' must be in [confirm_frames, 32]");
   p.lose_frames = rd.integer(t, "gate", "lose_frames", 1, p.lose_frames);
 }
 

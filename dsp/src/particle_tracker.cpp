@@ -1,6 +1,7 @@
 #include "vigil/dsp/particle_tracker.hpp"
 
 #include <algorithm>
+#include <bit>
 #include <cmath>
 #include <limits>
 #include <numbers>
@@ -358,15 +359,22 @@ const TrackEstimate& ParticleTracker::step(const cv::Mat& mask) {
 }
 
 TrackEvent TrackGate::update(const TrackEstimate& e) {
-  // run_ counts consecutive frames that argue for the other state.
-  const bool against = passes(e) != present_;
-  run_ = against ? run_ + 1 : 0;
-  if (!present_ && run_ >= params_.confirm_frames) {
-    present_ = true;
-    run_ = 0;
-    return TrackEvent::kAcquired;
+  const bool pass = passes(e);
+  if (!present_) {
+    const int window = std::clamp(std::max(params_.confirm_window, params_.confirm_frames), 1, 32);
+    const std::uint32_t keep = window == 32 ? ~0U : (1U << static_cast<unsigned>(window)) - 1U;
+    passed_ = ((passed_ << 1U) | (pass ? 1U : 0U)) & keep;
+    // A frame that fails only lowers the count: acquired on a passing one.
+    if (std::popcount(passed_) >= params_.confirm_frames) {
+      present_ = true;
+      passed_ = 0U;
+      run_ = 0;
+      return TrackEvent::kAcquired;
+    }
+    return TrackEvent::kNone;
   }
-  if (present_ && run_ >= params_.lose_frames) {
+  run_ = pass ? 0 : run_ + 1;
+  if (run_ >= params_.lose_frames) {
     present_ = false;
     run_ = 0;
     return TrackEvent::kLost;

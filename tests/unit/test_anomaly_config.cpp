@@ -98,6 +98,7 @@ TEST(AnomalyConfig, ShippedFileEqualsTheBuiltInDefaults) {
   EXPECT_FLOAT_EQ(r->gate.min_weight_share, d.gate.min_weight_share);
   EXPECT_EQ(r->gate.min_anomaly_pixels, d.gate.min_anomaly_pixels);
   EXPECT_EQ(r->gate.confirm_frames, d.gate.confirm_frames);
+  EXPECT_EQ(r->gate.confirm_window, d.gate.confirm_window);
   EXPECT_EQ(r->gate.saturated_window_pixels, d.gate.saturated_window_pixels);
   EXPECT_EQ(r->gate.lose_frames, d.gate.lose_frames);
   EXPECT_DOUBLE_EQ(r->alarm.same_object_azimuth_deg, d.alarm.same_object_azimuth_deg);
@@ -128,6 +129,10 @@ TEST(AnomalyConfig, ValuesAreRead) {
   EXPECT_EQ(r->method, "sparse");
   EXPECT_EQ(r->detector.dense.rgb_threshold, 60);
   EXPECT_EQ(r->gate.confirm_frames, 4);
+  EXPECT_EQ(r->gate.confirm_window, 5);  // 4 of the last 5
+  auto m = parse("[gate]\nconfirm_frames = 3\nconfirm_window = 5\n");
+  ASSERT_TRUE(m) << m.error().message;
+  EXPECT_EQ(m->gate.confirm_window, 5);
 }
 
 TEST(AnomalyConfig, ErrorsNameTheFileLineAndKey) {
@@ -135,6 +140,11 @@ TEST(AnomalyConfig, ErrorsNameTheFileLineAndKey) {
   EXPECT_NE(errorOf("[dense]\nrgb_treshold = 60\n").find("unknown key 'dense.rgb_treshold'"),
             std::string::npos);
   EXPECT_NE(errorOf("[dense]\nrgb_threshold = \"high\"\n").find("'dense.rgb_threshold' must be an integer"),
+            std::string::npos);
+  EXPECT_NE(errorOf("[gate]\nconfirm_frames = 3\nconfirm_window = 2\n")
+                .find("'gate.confirm_window' must be in [confirm_frames, 32]"),
+            std::string::npos);
+  EXPECT_NE(errorOf("[gate]\nconfirm_window = 33\n").find("'gate.confirm_window' must be in"),
             std::string::npos);
   EXPECT_NE(errorOf("[tracker]\nwindow = 24\n").find("'tracker.window' must be odd"), std::string::npos);
   EXPECT_NE(errorOf("[tracker]\ntie_share = 0\n").find("'tracker.tie_share' must be in (0, 1]"),

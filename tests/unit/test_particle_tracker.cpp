@@ -260,7 +260,11 @@ TEST(ParticleTracker, WrongMaskThrows) {
 }
 
 TEST(TrackGate, ConfirmsAfterKFramesAndLosesAfterL) {
-  TrackGate gate({.min_weight_share = 0.6f, .min_anomaly_pixels = 30, .confirm_frames = 3, .lose_frames = 2});
+  TrackGate gate({.min_weight_share = 0.6f,
+                  .min_anomaly_pixels = 30,
+                  .confirm_frames = 3,
+                  .confirm_window = 3,  // in a row
+                  .lose_frames = 2});
   const TrackEstimate good{
       .x_px = 1, .y_px = 1, .weight_share = 0.8f, .anomaly_pixels = 100, .particles_in_window = 10};
   TrackEstimate weak = good;
@@ -279,6 +283,34 @@ TEST(TrackGate, ConfirmsAfterKFramesAndLosesAfterL) {
   EXPECT_EQ(gate.update(small), TrackEvent::kNone);
   EXPECT_EQ(gate.update(weak), TrackEvent::kLost);
   EXPECT_FALSE(gate.present());
+}
+
+TEST(TrackGate, ConfirmsMOfTheLastNFrames) {
+  // A far walker's blob comes and goes: 3 passing frames among the last 5.
+  TrackGate gate({.min_weight_share = 0.6f,
+                  .min_anomaly_pixels = 30,
+                  .confirm_frames = 3,
+                  .confirm_window = 5,
+                  .lose_frames = 2});
+  const TrackEstimate good{
+      .x_px = 1, .y_px = 1, .weight_share = 0.8f, .anomaly_pixels = 100, .particles_in_window = 10};
+  TrackEstimate none = good;
+  none.anomaly_pixels = 0;
+  for (const TrackEstimate& e : {good, none, none, none, good, none, good})
+    EXPECT_EQ(gate.update(e), TrackEvent::kNone);       // at most 2 of the last 5: the first fell out
+  EXPECT_EQ(gate.update(good), TrackEvent::kAcquired);  // none, good, none, good, good
+  EXPECT_TRUE(gate.present());
+  EXPECT_EQ(gate.update(none), TrackEvent::kNone);
+  EXPECT_EQ(gate.update(none), TrackEvent::kLost);  // losing is still frames in a row
+  // Once lost the count starts again: the frames before it do not count.
+  EXPECT_EQ(gate.update(good), TrackEvent::kNone);
+  EXPECT_EQ(gate.update(good), TrackEvent::kNone);
+  EXPECT_EQ(gate.update(good), TrackEvent::kAcquired);
+
+  // A window shorter than the count is the count: in a row.
+  TrackGate in_a_row({.confirm_frames = 2, .confirm_window = 1});
+  EXPECT_EQ(in_a_row.update(good), TrackEvent::kNone);
+  EXPECT_EQ(in_a_row.update(good), TrackEvent::kAcquired);
 }
 
 }  // namespace

@@ -123,14 +123,21 @@ struct TrackGateParams {
   // this full of anomaly pixels (80 % of 25 x 25) passes whatever the share:
   // specks and thin edges never fill it.
   int saturated_window_pixels = 500;
-  int confirm_frames = 3;  // consecutive passing frames before a track is reported
-  int lose_frames = 5;     // consecutive failing frames before it is lost
+  int confirm_frames = 3;  // passing frames before a track is reported ...
+  // ... among the last confirm_window frames (M of N, as a radar's track
+  // confirmation: a far, thin walker's blob comes and goes frame to frame;
+  // 3 of 5 locked lab seed 1's walker 0.13 s sooner than 3 in a row, with no
+  // alarm more in 48 patrols, docs/anomaly.md). A window no longer than
+  // confirm_frames asks for them in a row. At most 32.
+  int confirm_window = 5;
+  int lose_frames = 5;  // consecutive failing frames before it is lost
 };
 
 enum class TrackEvent : std::uint8_t { kNone, kAcquired, kLost };
 
-// Hysteresis on the estimates: present after confirm_frames passing frames in
-// a row, lost after lose_frames failing frames in a row.
+// Hysteresis on the estimates: present once confirm_frames of the last
+// confirm_window frames passed, lost after lose_frames failing frames in a
+// row.
 class TrackGate {
  public:
   explicit TrackGate(TrackGateParams params = {}) : params_(params) {}
@@ -144,7 +151,8 @@ class TrackGate {
 
  private:
   TrackGateParams params_;
-  int run_ = 0;  // consecutive frames against the current state
+  int run_ = 0;                // present: consecutive failing frames
+  std::uint32_t passed_ = 0U;  // absent: bit k set if the frame k frames ago passed
   bool present_ = false;
 };
 
