@@ -299,6 +299,11 @@ std::optional<double> AlarmLogic::slackTo(const Remembered& o, const Remembered&
                        : !o.grounded  ? fromBearing(seen, o)
                                       : std::hypot(seen.x_m - o.x_m, seen.y_m - o.y_m);
   double allowed = params_.same_place_m + params_.range_error_fraction * std::max(seen.range_m, o.range_m);
+  // Someone of a person's height is not the object shorter than a person
+  // they pass (lab seed 1 with looser upright blobs: the walker 2.4 m behind
+  // the suitcase, 8 degrees off, within the suitcase's range error, took its
+  // memory along and the suitcase, seen again, alarmed a second time).
+  if (o.stature == Stature::kShort && seen.stature == Stature::kTall) return std::nullopt;
   const bool one_walks = o.motion == Motion::kWalking || motion == Motion::kWalking;
   const bool one_still = o.motion == Motion::kStill || motion == Motion::kStill;
   // Two of a person's height are one who walks and stops, however long
@@ -403,7 +408,11 @@ std::optional<AlarmEvent> AlarmLogic::update(const TrackObservation& obs, int ta
   if (f.following) {
     Remembered& o = objects_[*f.following];
     Remembered held = withHeldRange(o, seen);
-    if (std::abs(azimuthDifferenceDeg(azimuth, o.azimuth_deg)) <= params_.max_step_deg && !jumped(o, held)) {
+    // A filter on an object shorter than a person that finds one of a
+    // person's height has slid onto someone else (slackTo()).
+    const bool someone_else = o.stature == Stature::kShort && held.stature == Stature::kTall;
+    if (std::abs(azimuthDifferenceDeg(azimuth, o.azimuth_deg)) <= params_.max_step_deg && !jumped(o, held) &&
+        !someone_else) {
       // The same object, followed. Followed longer, it shows better whether
       // it walks: a walker that came straight at the robot (its motion all
       // along the line of sight, within the range error) is known now.

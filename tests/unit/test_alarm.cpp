@@ -533,6 +533,52 @@ TEST(AlarmLogic, AFilterSlidingOntoANearerBlobLeavesTheWalkersMemory) {
   EXPECT_EQ(alarms, 2) << "the suitcase is an object of its own";
 }
 
+TEST(AlarmLogic, APersonBehindAStillObjectIsNotIt) {
+  // Lab seed 1 with looser upright blobs: the filter on the suitcase (5.2 m
+  // along, 3 m ahead) found the walker 2.1 m behind it, 8 degrees off, within
+  // the suitcase's range error, still: the suitcase's memory went with the walker,
+  // who did not alarm, and the suitcase, seen again from farther on, did a
+  // second time. Followed on (the walker's range held at the suitcase's, as
+  // for a hidden foot) or judged afresh after the track was lost between.
+  const auto px = [](double route_m, double x_m, double y_m) {
+    double deg = std::atan2(y_m, x_m - route_m) * 180.0 / 3.14159265358979;
+    if (deg < 0.0) deg += 360.0;
+    return static_cast<float>(deg * 2.0);  // 720 px = 360 degrees
+  };
+  for (const bool lost_between : {false, true}) {
+    AlarmLogic logic({}, kSpec, "robust");
+    logic.update(seen(0.0, 0.0, 0.0f, false));
+    int alarms = 0;
+    for (double t = 0.0; t <= 1.0; t += 1.0 / 15.0) {
+      const double route = 2.2 + 0.1 * t;
+      TrackObservation o = placedAt(20.0 + t, route, px(route, 5.2, 0.25), 5.2, 0.25);
+      o.height_m = 0.5;
+      alarms += logic.update(o) ? 1 : 0;
+    }
+    EXPECT_EQ(alarms, 1);
+    if (lost_between) logic.update(seen(21.1, 2.31, 20.0f, false));
+    for (double t = 1.2; t <= 3.0; t += 1.0 / 15.0) {
+      const double route = 2.2 + 0.1 * t;
+      // Standing: not judged walking, which alone would keep it from the
+      // suitcase.
+      const double x = 7.2;
+      const double y = 0.9;
+      TrackObservation o = placedAt(20.0 + t, route, px(route, x, y), x, y);
+      o.height_m = 1.7;
+      alarms += logic.update(o) ? 1 : 0;
+    }
+    EXPECT_EQ(alarms, 2) << "the walker is someone of its own; lost between: " << lost_between;
+    logic.update(seen(23.1, 2.5, 100.0f, false));
+    for (double t = 0.0; t <= 1.0; t += 1.0 / 15.0) {
+      const double route = 8.8 + 0.1 * t;
+      TrackObservation o = placedAt(40.0 + t, route, px(route, 5.2, 0.25), 5.2, 0.25);
+      o.height_m = 0.5;
+      alarms += logic.update(o) ? 1 : 0;
+    }
+    EXPECT_EQ(alarms, 2) << "the suitcase, seen again, is the one remembered; lost between: " << lost_between;
+  }
+}
+
 TEST(AlarmLogic, AWalkingSightingIsNotHiddenByAnotherFiltersCandidate) {
   // Lab seed 1: the walker lost at 4.4 m and found again 2.9 s later, 2.6 m
   // on; the other filter's candidate on the suitcase, its foot jumping
