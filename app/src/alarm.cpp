@@ -291,6 +291,10 @@ bool AlarmLogic::jumped(const Remembered& before, const Remembered& seen) const 
   return std::hypot(seen.x_m - before.x_m, seen.y_m - before.y_m) > step;
 }
 
+bool AlarmLogic::tallSightingOfShortObject(const Remembered& o, const Remembered& seen) {
+  return o.stature == Stature::kShort && seen.stature == Stature::kTall;
+}
+
 std::optional<double> AlarmLogic::slackTo(const Remembered& o, const Remembered& seen, Motion motion) const {
   // A walker that has just stopped is still the walker for a moment.
   constexpr double kWalkerStopsS = 2.0;
@@ -303,7 +307,7 @@ std::optional<double> AlarmLogic::slackTo(const Remembered& o, const Remembered&
   // they pass (lab seed 1 with looser upright blobs: the walker 2.4 m behind
   // the suitcase, 8 degrees off, within the suitcase's range error, took its
   // memory along and the suitcase, seen again, alarmed a second time).
-  if (o.stature == Stature::kShort && seen.stature == Stature::kTall) return std::nullopt;
+  if (tallSightingOfShortObject(o, seen)) return std::nullopt;
   const bool one_walks = o.motion == Motion::kWalking || motion == Motion::kWalking;
   const bool one_still = o.motion == Motion::kStill || motion == Motion::kStill;
   // Two of a person's height are one who walks and stops, however long
@@ -410,7 +414,7 @@ std::optional<AlarmEvent> AlarmLogic::update(const TrackObservation& obs, int ta
     Remembered held = withHeldRange(o, seen);
     // A filter on an object shorter than a person that finds one of a
     // person's height has slid onto someone else (slackTo()).
-    const bool someone_else = o.stature == Stature::kShort && held.stature == Stature::kTall;
+    const bool someone_else = tallSightingOfShortObject(o, held);
     if (std::abs(azimuthDifferenceDeg(azimuth, o.azimuth_deg)) <= params_.max_step_deg && !jumped(o, held) &&
         !someone_else) {
       // The same object, followed. Followed longer, it shows better whether

@@ -298,6 +298,9 @@ class AlarmLogic {
   static void seenInPlace(Remembered& o, const Remembered& seen);
   // How far o is from the ray along seen's bearing (a sighting not grounded).
   static double fromBearing(const Remembered& o, const Remembered& seen);
+  // A sighting of a person's height is not an object remembered shorter than
+  // a person: someone behind it or passing it (slackTo(), update()).
+  static bool tallSightingOfShortObject(const Remembered& o, const Remembered& seen);
   // How much nearer `seen` is to `o` than the most it may be from it to be
   // it (same_place_m, the range error, a walker's walk since); none when it
   // cannot be it (too far, or one still and the other walking).
