@@ -299,9 +299,18 @@ std::optional<double> AlarmLogic::slackTo(const Remembered& o, const Remembered&
   // A walker that has just stopped is still the walker for a moment.
   constexpr double kWalkerStopsS = 2.0;
   const double gap_s = secondsBetween(o.stamp_ns, seen.stamp_ns);
-  const double apart = !seen.grounded ? fromBearing(o, seen)
-                       : !o.grounded  ? fromBearing(seen, o)
-                                      : std::hypot(seen.x_m - o.x_m, seen.y_m - o.y_m);
+  double apart = !seen.grounded ? fromBearing(o, seen)
+                 : !o.grounded  ? fromBearing(seen, o)
+                                : std::hypot(seen.x_m - o.x_m, seen.y_m - o.y_m);
+  // A person's range rests on the foot found under the blob, the least sure
+  // part of a sighting; its bearing is sure. Two of a person's height seconds
+  // apart are one walker if the one is near the other's line of sight
+  // (lab seed 3 with saturated_window_pixels 450: the walker passing the
+  // robot, its legs lost against the striped floor, was remembered at 7.8 m
+  // and seen 0.7 s later at 3 m, 13 degrees on, and alarmed a second time).
+  constexpr double kBearingHoldsS = 2.0;
+  if (o.stature == Stature::kTall && seen.stature == Stature::kTall && gap_s <= kBearingHoldsS)
+    apart = std::min(apart, fromBearing(o, seen));
   double allowed = params_.same_place_m + params_.range_error_fraction * std::max(seen.range_m, o.range_m);
   // Someone of a person's height is not the object shorter than a person
   // they pass (lab seed 1 with looser upright blobs: the walker 2.4 m behind

@@ -294,6 +294,43 @@ TEST(AlarmLogic, APersonStandingLongAfterItWalkedIsTheWalker) {
   EXPECT_EQ(logic.alarmsRaised(), 2u);
 }
 
+TEST(AlarmLogic, APersonSoonOnAnotherPersonsLineOfSightIsTheWalker) {
+  // Lab seed 3 with saturated_window_pixels 450: the walker passing the
+  // robot, its legs lost against the striped floor, was placed 10 m away
+  // (the blob's foot too high); 0.7 s later, legs found, 3.5 m away, 13 deg
+  // on: 6.7 m from its memory, more than a walk and the range error allow.
+  // Sightings from a robot at (route, 0), 15 a second, `range` from it.
+  const auto sighted = [](AlarmLogic& logic, double t0, double seconds, double route0, double bearing_deg,
+                          double range0, double range_rate, double height_m) {
+    int alarms = 0;
+    for (double t = 0.0; t <= seconds + 1e-9; t += 1.0 / 15.0) {
+      const double route = route0 + 0.25 * t;
+      const double range = range0 + range_rate * t;
+      const double bearing = bearing_deg * M_PI / 180.0;
+      TrackObservation o = placed(t0 + t, route, static_cast<float>(2.0 * bearing_deg),
+                                  route + range * std::cos(bearing), range * std::sin(bearing), range);
+      o.height_m = height_m;
+      alarms += logic.update(o).has_value() ? 1 : 0;
+    }
+    logic.update(seen(t0 + seconds + 0.1, route0, 0.0f, false));
+    return alarms;
+  };
+  for (const double height : {kUnknownHeight, 1.8}) {
+    AlarmLogic logic({}, kSpec, "robust");
+    logic.update(seen(0.0, 0.0, 0.0f, false));
+    // Followed 2 s walking away at 1.1 m/s, 30 deg off, 10 m at the end.
+    EXPECT_EQ(sighted(logic, 10.0, 2.0, 5.0, 30.0, 7.8, 1.1, height), 1);
+    // 17 deg off, 3.5 m away, standing.
+    EXPECT_EQ(sighted(logic, 12.67, 1.0, 5.67, 17.0, 3.5, 0.0, height), std::isnan(height) ? 1 : 0)
+        << "height " << height;
+  }
+  // Far from its line of sight (60 deg on) it is someone else.
+  AlarmLogic logic({}, kSpec, "robust");
+  logic.update(seen(0.0, 0.0, 0.0f, false));
+  EXPECT_EQ(sighted(logic, 10.0, 2.0, 5.0, 30.0, 7.8, 1.1, 1.8), 1);
+  EXPECT_EQ(sighted(logic, 12.67, 1.0, 5.67, 90.0, 3.5, 0.0, 1.8), 1);
+}
+
 TEST(AlarmLogic, AWalkerComingStraightAtTheRobotIsAWalker) {
   AlarmLogic logic({}, kSpec, "robust");
   logic.update(seen(0.0, 0.0, 0.0f, false));

@@ -120,9 +120,10 @@ struct TrackGateParams {
   // An object larger than the window spreads the particles' weight over
   // itself, so no window holds a majority (measured: a 70 x 70 px object in
   // the raw image, ~3900 px in the panorama, gave a share of 0.31). A window
-  // this full of anomaly pixels (80 % of 25 x 25) passes whatever the share:
-  // specks and thin edges never fill it.
-  int saturated_window_pixels = 500;
+  // this full of anomaly pixels (72 % of 25 x 25) passes whatever the share:
+  // specks and thin edges never fill it. 450 rather than 80 % (500): corridor
+  // seed 6's near walker held 497 and locked 1.2 s later (docs/anomaly.md).
+  int saturated_window_pixels = 450;
   int confirm_frames = 3;  // passing frames before a track is reported ...
   // ... among the last confirm_window frames (M of N, as a radar's track
   // confirmation: a far, thin walker's blob comes and goes frame to frame;
