@@ -471,6 +471,16 @@ std::optional<AlarmEvent> AlarmLogic::update(const TrackObservation& obs, int ta
   if (auto near = findNear(judged, motion, f)) {
     f.following = near;
     Remembered& o = objects_[*near];
+    // One of a person's height on the very spot of an object remembered
+    // shorter: the two seen as one blob, a walker passing the suitcase (lab
+    // seed 5 with upright_min_aspect 1.5: the suitcase's memory became the
+    // walker's, and the suitcase, seen again, alarmed twice). Neither memory
+    // learns from it (nor from the filter's votes on it), and the filter is
+    // judged afresh until the blobs part.
+    if (tallSightingOfShortObject(o, judged)) {
+      f.following.reset();
+      return std::nullopt;
+    }
     if (!judged.grounded && o.has_position) {
       seenInPlace(o, judged);
       return std::nullopt;

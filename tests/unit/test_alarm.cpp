@@ -616,6 +616,22 @@ TEST(AlarmLogic, APersonBehindAStillObjectIsNotIt) {
   }
 }
 
+TEST(AlarmLogic, AWalkerPassingAStillObjectAsOneBlobLeavesItsMemory) {
+  // Lab seed 5 with upright_min_aspect 1.5: the walker passing the suitcase,
+  // the two one blob of a person's height on the suitcase's spot; the
+  // suitcase's memory became the walker's and went with it, and the
+  // suitcase, seen again, alarmed a second time.
+  AlarmLogic logic({}, kSpec, "robust");
+  logic.update(seen(0.0, 0.0, 0.0f, false));
+  EXPECT_EQ(follow(logic, 0.0, 2.0, 100.0f, 6.0, 1.0, 0.0, 0.0, 5.0, 0.6), 1);    // the suitcase
+  EXPECT_EQ(follow(logic, 3.0, 2.0, 300.0f, 12.0, 4.0, -1.1, 0.0, 5.5, 1.8), 1);  // the walker
+  // The walker through the suitcase's spot and on, one filter on it throughout.
+  EXPECT_EQ(follow(logic, 8.0, 3.0, 100.0f, 5.5, 1.0, 1.1, 0.0, 6.0, 1.8), 0);
+  // The suitcase alone again: remembered where it stands.
+  EXPECT_EQ(follow(logic, 15.0, 2.0, 200.0f, 6.0, 1.0, 0.0, 0.0, 7.0, 0.6), 0);
+  EXPECT_EQ(logic.alarmsRaised(), 2u);
+}
+
 TEST(AlarmLogic, AWalkingSightingIsNotHiddenByAnotherFiltersCandidate) {
   // Lab seed 1: the walker lost at 4.4 m and found again 2.9 s later, 2.6 m
   // on; the other filter's candidate on the suitcase, its foot jumping
