@@ -176,8 +176,12 @@ struct RobustAnomalyParams {
   // exports (docs/anomaly.md "Upright blobs"): of the 14215 candidate blobs
   // after the opening, none false was upright at 2 / 15 rows / 0.8 in an
   // anomaly-free frame, while the lab's far walker (6-9 px wide, scores
-  // 1.2-1.4) was, from the patrol's first frame. 0 = off.
-  double upright_min_aspect = 2.0;
+  // 1.2-1.4) was, from the patrol's first frame. 1.5 rather than 2: lab
+  // seed 1's walker, 11 columns by 21 rows, is locked 0.8 s sooner in the
+  // closed loop, for one anomaly-free normal-light image in 291 with a
+  // false blob on the exports (docs/anomaly.md "Two objects as one blob").
+  // 0 = off.
+  double upright_min_aspect = 1.5;
   int upright_min_rows = 15;
   double upright_min_mean = 0.8;
   // Rows at the bottom of the panorama left out (0 = none): the floor right
