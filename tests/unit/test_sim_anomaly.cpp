@@ -120,25 +120,22 @@ class SimAnomaly : public ::testing::Test {
 // alarms only on the scenario's objects, each with its event line and
 // snapshot, the siren and the ALARM state for each, the track on the object
 // while confirmed, the walker and the suitcase alarmed exactly once each (the
-// office's suitcase since the robust seeds where the references agree). Not
-// yet: the lab's walker is locked 1.5-1.6 s after it is first visible (the
-// detector has no pixel on it in the patrol's first quarter metre), so only
-// the corridor and the office assert the lock within 1 s.
-void expectAlarmsOnlyOnObjects(const SimSummary& s, const std::filesystem::path& out,
-                               double max_person_lock_s = 1.0) {
+// office's suitcase since the robust seeds where the references agree), the
+// walker locked within 1 s of entering view in every world (the lab's since
+// the upright blobs, docs/anomaly.md "Two objects as one blob").
+void expectAlarmsOnlyOnObjects(const SimSummary& s, const std::filesystem::path& out) {
   EXPECT_TRUE(s.completed);
   // The walker is one object however often the filter loses and re-finds it.
   EXPECT_EQ(s.person_alarms, 1);
   EXPECT_EQ(s.false_alarms, 0);
   // The issue's figures, from whichever filter is on the person: the
   // estimate against the walking person's centroid and the lock within 1 s
-  // of the person entering view (met in the office and the corridor; not in
-  // the lab, whose far walker the detector misses for ~1.5 s;
-  // docs/anomaly.md "The seam, and the person's track in whichever filter").
+  // of the person entering view (docs/anomaly.md "The seam, and the person's
+  // track in whichever filter", "Two objects as one blob").
   ASSERT_TRUE(s.tracking_error_px.has_value());
   ASSERT_TRUE(s.tracking_error_all_px.has_value());
   ASSERT_TRUE(s.person_lock_s.has_value());
-  EXPECT_LE(*s.person_lock_s, max_person_lock_s);
+  EXPECT_LE(*s.person_lock_s, 1.0);
   // A guard for the nearest-object figure (the suitcase too), as before.
   EXPECT_LE(*s.tracking_error_all_px, 20.0);
   std::ifstream events(out / "events" / "events.jsonl");
@@ -193,7 +190,9 @@ TEST_F(SimAnomaly, LabAlarmsOnlyOnTheScenarioObjects) {
   opt.suitcase = opt.person = true;
   opt.out_dir = vigil::test::scratchDir("sim_anomaly_lab");
   const SimSummary s = run(opt, "lab");
-  expectAlarmsOnlyOnObjects(s, opt.out_dir, 2.0);  // measured 1.47 s (2.13 s before the agreed seeds)
+  // Measured 0.27 s (1.33 before the upright blobs' 1.5 x / mean 0.75, 2.13 s
+  // before the agreed seeds).
+  expectAlarmsOnlyOnObjects(s, opt.out_dir);
   // The walker is in view nearly all the pass: the suitcase alarms through
   // the second target's filter (docs/anomaly.md "Two targets").
   EXPECT_EQ(s.suitcase_alarms, 1);

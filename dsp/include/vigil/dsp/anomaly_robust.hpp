@@ -180,10 +180,12 @@ struct RobustAnomalyParams {
   // seed 1's walker, 11 columns by 21 rows, is locked 0.8 s sooner in the
   // closed loop, for one anomaly-free normal-light image in 291 with a
   // false blob on the exports (docs/anomaly.md "Two objects as one blob").
-  // 0 = off.
+  // A mean of 0.75 rather than 0.8: lab seed 5's walker scores 0.70-0.79
+  // at the patrol's start (locked 0.13 s, was 1.20; at 0.7 lab seeds 1 and 4
+  // alarmed twice). 0 = off.
   double upright_min_aspect = 1.5;
   int upright_min_rows = 15;
-  double upright_min_mean = 0.8;
+  double upright_min_mean = 0.75;
   // Rows at the bottom of the panorama left out (0 = none): the floor right
   // around the robot, where the parallax of a patterned floor exceeds any
   // disparity bound and nothing the robot must report is only there.
