@@ -34,6 +34,18 @@ Expected<void> writeImage(const std::filesystem::path& path, const cv::Mat& imag
   return {};
 }
 
+Expected<void> checkOutputFile(const std::filesystem::path& file) {
+  if (file.empty()) return makeError("no output file given");
+  const std::filesystem::path folder =
+      file.parent_path().empty() ? std::filesystem::path(".") : file.parent_path();
+  std::error_code ec;
+  if (!std::filesystem::is_directory(folder, ec))
+    return makeError("cannot write " + file.string() + ": no such folder " + folder.string());
+  if (std::filesystem::is_directory(file, ec))
+    return makeError("cannot write " + file.string() + ": is a folder");
+  return {};
+}
+
 Expected<ImagePair> readImagePair(const std::filesystem::path& first, const std::filesystem::path& second,
                                   int imread_flags) {
   auto a = readImage(first, imread_flags);

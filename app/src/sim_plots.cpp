@@ -7,7 +7,6 @@
 #include <cstdio>
 #include <functional>
 #include <limits>
-#include <system_error>
 
 #include <opencv2/imgproc.hpp>
 
@@ -67,21 +66,6 @@ void dashedLine(cv::Mat& img, cv::Point a, cv::Point b, const cv::Scalar& colour
 
 bool finite(double x, double y) {
   return std::isfinite(x) && std::isfinite(y);
-}
-
-// Checked before drawing, so a bad path does not cost a render and the
-// message names the folder rather than OpenCV's "could not write".
-Expected<void> checkPngPath(const std::filesystem::path& png) {
-  if (png.empty()) return makeError("no plot file given");
-  if (png.extension() != ".png") return makeError("plot file must end in .png: " + png.string());
-  const std::filesystem::path folder =
-      png.parent_path().empty() ? std::filesystem::path(".") : png.parent_path();
-  std::error_code ec;
-  if (!std::filesystem::is_directory(folder, ec))
-    return makeError("cannot write " + png.string() + ": no such folder " + folder.string());
-  if (std::filesystem::is_directory(png, ec))
-    return makeError("cannot write " + png.string() + ": is a folder");
-  return {};
 }
 
 struct Bounds {
@@ -208,6 +192,12 @@ void drawLegend(cv::Mat& img, const std::vector<LegendItem>& items, cv::Point or
 }
 
 }  // namespace
+
+Expected<void> checkPlotFile(const std::filesystem::path& png) {
+  if (png.empty()) return makeError("no plot file given");
+  if (png.extension() != ".png") return makeError("plot file must end in .png: " + png.string());
+  return checkOutputFile(png);
+}
 
 cv::Point2d PlotAxes::toPixelF(double x, double y) const {
   const double fx = (x - x_min) / (x_max - x_min);
@@ -351,7 +341,7 @@ Expected<cv::Mat> drawTopDownPlot(const TopDownPlotInput& in, int pixels_per_m, 
 
 Expected<void> writeTopDownPlot(const std::filesystem::path& png, const TopDownPlotInput& in,
                                 int pixels_per_m) {
-  if (auto ok = checkPngPath(png); !ok) return ok;
+  if (auto ok = checkPlotFile(png); !ok) return ok;
   auto img = drawTopDownPlot(in, pixels_per_m);
   if (!img) return img.error();
   return writeImage(png, *img);
@@ -458,7 +448,7 @@ Expected<cv::Mat> drawLateralErrorPlot(const LateralPlotInput& in, cv::Size size
 
 Expected<void> writeLateralErrorPlot(const std::filesystem::path& png, const LateralPlotInput& in,
                                      cv::Size size) {
-  if (auto ok = checkPngPath(png); !ok) return ok;
+  if (auto ok = checkPlotFile(png); !ok) return ok;
   auto img = drawLateralErrorPlot(in, size);
   if (!img) return img.error();
   return writeImage(png, *img);

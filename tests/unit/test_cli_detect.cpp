@@ -1,5 +1,6 @@
 // `vigil detect` as a user runs it: a pasted object is found by every
-// method, identical images give an empty mask, bad input exits 2.
+// method, identical images give an empty mask, bad input exits 2; and
+// `vigil eval`'s outputs, checked before its run.
 #include <gtest/gtest.h>
 
 #include <cstdio>
@@ -134,6 +135,35 @@ TEST_F(CliDetect, BadInputExitsTwoWithOneLine) {
                  "differ in size");
   expectBadInput(runVigil("detect --ref '" + ref_ + "' --live '" + live_ + "' --method diff", dir_), "--out");
   expectBadInput(runVigil(base + " --method diff --bogus", dir_), "--bogus");
+}
+
+TEST_F(CliDetect, EvalChecksItsOutputsBeforeTheRun) {
+  // A one-image dataset (docs/datasets.md): the pasted box is the truth.
+  const fs::path ds = dir_ / "dataset";
+  for (const char* sub : {"ref", "live", "truth"}) fs::create_directories(ds / sub);
+  fs::copy_file(ref_, ds / "ref" / "a.png");
+  fs::copy_file(live_, ds / "live" / "a.png");
+  cv::Mat truth(128, 360, CV_8UC1, cv::Scalar(0));
+  truth(box_).setTo(255);
+  cv::imwrite((ds / "truth" / "a.png").string(), truth);
+  const std::string json = (dir_ / "eval.json").string();
+  const auto ok = runVigil("eval --dataset '" + ds.string() + "' --method diff --json '" + json + "'", dir_);
+  ASSERT_EQ(ok.rc, 0) << ok.err;
+  ASSERT_TRUE(fs::exists(json));
+  fs::remove(json);
+  // A JSON in a folder that does not exist: named before the dataset is read
+  // (the dataset here does not exist either).
+  expectBadInput(runVigil("eval --dataset '" + (dir_ / "none").string() + "' --method diff --json '" +
+                              (dir_ / "no-folder" / "eval.json").string() + "'",
+                          dir_),
+                 "no such folder");
+  // A plot that cannot be written: refused before the evaluation, so no JSON
+  // was written either (it was written first, the plot refused after the run).
+  expectBadInput(runVigil("eval --dataset '" + ds.string() + "' --method diff --json '" + json +
+                              "' --plot '" + (dir_ / "fig.jpg").string() + "'",
+                          dir_),
+                 ".png");
+  EXPECT_FALSE(fs::exists(json));
 }
 
 }  // namespace

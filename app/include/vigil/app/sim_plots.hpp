@@ -52,6 +52,12 @@ struct PlotAxes {
   cv::Point toPixel(double x, double y) const;  // rounded
 };
 
+// Whether a plot can be written to `png` (a .png in an existing folder):
+// the plot writers check it before drawing, the tools before their run, so
+// that a bad path costs one line and names the folder rather than OpenCV's
+// "could not write".
+Expected<void> checkPlotFile(const std::filesystem::path& png);
+
 // The top-down plot: world x to the right, y up, at pixels_per_m; bounds are
 // the world's footprints (when given), the paths, alarms and anomalies plus a
 // 0.5 m margin. Errors: no taught path, non-finite coordinates, pixels_per_m
