@@ -296,9 +296,15 @@ bool AlarmLogic::tallSightingOfShortObject(const Remembered& o, const Remembered
 }
 
 std::optional<double> AlarmLogic::slackTo(const Remembered& o, const Remembered& seen, Motion motion) const {
+  // Someone of a person's height is not the object shorter than a person
+  // they pass (lab seed 1 with looser upright blobs: the walker 2.4 m behind
+  // the suitcase, 8 degrees off, within the suitcase's range error, took its
+  // memory along and the suitcase, seen again, alarmed a second time).
+  if (tallSightingOfShortObject(o, seen)) return std::nullopt;
   // A walker that has just stopped is still the walker for a moment.
   constexpr double kWalkerStopsS = 2.0;
   const double gap_s = secondsBetween(o.stamp_ns, seen.stamp_ns);
+  const bool both_people = o.stature == Stature::kTall && seen.stature == Stature::kTall;
   double apart = !seen.grounded ? fromBearing(o, seen)
                  : !o.grounded  ? fromBearing(seen, o)
                                 : std::hypot(seen.x_m - o.x_m, seen.y_m - o.y_m);
@@ -309,20 +315,13 @@ std::optional<double> AlarmLogic::slackTo(const Remembered& o, const Remembered&
   // robot, its legs lost against the striped floor, was remembered at 7.8 m
   // and seen 0.7 s later at 3 m, 13 degrees on, and alarmed a second time).
   constexpr double kBearingHoldsS = 2.0;
-  if (o.stature == Stature::kTall && seen.stature == Stature::kTall && gap_s <= kBearingHoldsS)
-    apart = std::min(apart, fromBearing(o, seen));
+  if (both_people && gap_s <= kBearingHoldsS) apart = std::min(apart, fromBearing(o, seen));
   double allowed = params_.same_place_m + params_.range_error_fraction * std::max(seen.range_m, o.range_m);
-  // Someone of a person's height is not the object shorter than a person
-  // they pass (lab seed 1 with looser upright blobs: the walker 2.4 m behind
-  // the suitcase, 8 degrees off, within the suitcase's range error, took its
-  // memory along and the suitcase, seen again, alarmed a second time).
-  if (tallSightingOfShortObject(o, seen)) return std::nullopt;
   const bool one_walks = o.motion == Motion::kWalking || motion == Motion::kWalking;
   const bool one_still = o.motion == Motion::kStill || motion == Motion::kStill;
   // Two of a person's height are one who walks and stops, however long
   // between (vigil demo: the walker standing at its path's end, 25 s after
   // it was last seen walking, alarmed again).
-  const bool both_people = o.stature == Stature::kTall && seen.stature == Stature::kTall;
   if (!one_still || both_people || (o.motion == Motion::kWalking && gap_s <= kWalkerStopsS)) {
     allowed += params_.walking_speed_mps * gap_s;  // it may have walked there
   } else if (one_walks) {

@@ -294,43 +294,6 @@ TEST(AlarmLogic, APersonStandingLongAfterItWalkedIsTheWalker) {
   EXPECT_EQ(logic.alarmsRaised(), 2u);
 }
 
-TEST(AlarmLogic, APersonSoonOnAnotherPersonsLineOfSightIsTheWalker) {
-  // Lab seed 3 with saturated_window_pixels 450: the walker passing the
-  // robot, its legs lost against the striped floor, was placed 10 m away
-  // (the blob's foot too high); 0.7 s later, legs found, 3.5 m away, 13 deg
-  // on: 6.7 m from its memory, more than a walk and the range error allow.
-  // Sightings from a robot at (route, 0), 15 a second, `range` from it.
-  const auto sighted = [](AlarmLogic& logic, double t0, double seconds, double route0, double bearing_deg,
-                          double range0, double range_rate, double height_m) {
-    int alarms = 0;
-    for (double t = 0.0; t <= seconds + 1e-9; t += 1.0 / 15.0) {
-      const double route = route0 + 0.25 * t;
-      const double range = range0 + range_rate * t;
-      const double bearing = bearing_deg * M_PI / 180.0;
-      TrackObservation o = placed(t0 + t, route, static_cast<float>(2.0 * bearing_deg),
-                                  route + range * std::cos(bearing), range * std::sin(bearing), range);
-      o.height_m = height_m;
-      alarms += logic.update(o).has_value() ? 1 : 0;
-    }
-    logic.update(seen(t0 + seconds + 0.1, route0, 0.0f, false));
-    return alarms;
-  };
-  for (const double height : {kUnknownHeight, 1.8}) {
-    AlarmLogic logic({}, kSpec, "robust");
-    logic.update(seen(0.0, 0.0, 0.0f, false));
-    // Followed 2 s walking away at 1.1 m/s, 30 deg off, 10 m at the end.
-    EXPECT_EQ(sighted(logic, 10.0, 2.0, 5.0, 30.0, 7.8, 1.1, height), 1);
-    // 17 deg off, 3.5 m away, standing.
-    EXPECT_EQ(sighted(logic, 12.67, 1.0, 5.67, 17.0, 3.5, 0.0, height), std::isnan(height) ? 1 : 0)
-        << "height " << height;
-  }
-  // Far from its line of sight (60 deg on) it is someone else.
-  AlarmLogic logic({}, kSpec, "robust");
-  logic.update(seen(0.0, 0.0, 0.0f, false));
-  EXPECT_EQ(sighted(logic, 10.0, 2.0, 5.0, 30.0, 7.8, 1.1, 1.8), 1);
-  EXPECT_EQ(sighted(logic, 12.67, 1.0, 5.67, 90.0, 3.5, 0.0, 1.8), 1);
-}
-
 TEST(AlarmLogic, AWalkerComingStraightAtTheRobotIsAWalker) {
   AlarmLogic logic({}, kSpec, "robust");
   logic.update(seen(0.0, 0.0, 0.0f, false));
@@ -510,6 +473,14 @@ TrackObservation placedAt(double t_s, double route_m, float x_px, double x_m, do
   return placed(t_s, route_m, x_px, x_m, y_m, std::hypot(x_m - route_m, y_m));
 }
 
+// The panorama column (kSpec: 720 px = 360 deg) of (x_m, y_m) seen from a
+// robot at (route_m, 0) heading along x.
+float columnOf(double route_m, double x_m, double y_m) {
+  double deg = std::atan2(y_m, x_m - route_m) * 180.0 / M_PI;
+  if (deg < 0.0) deg += 360.0;
+  return static_cast<float>(deg * 2.0);
+}
+
 // Where a foot seen `range_m` away along the bearing to (x_m, y_m) lies.
 TrackObservation placedAlong(double t_s, double route_m, float x_px, double x_m, double y_m, double range_m) {
   const double b = std::atan2(y_m, x_m - route_m);
@@ -570,6 +541,44 @@ TEST(AlarmLogic, AFilterSlidingOntoANearerBlobLeavesTheWalkersMemory) {
   EXPECT_EQ(alarms, 2) << "the suitcase is an object of its own";
 }
 
+TEST(AlarmLogic, APersonSoonOnAnotherPersonsLineOfSightIsTheWalker) {
+  // Lab seed 3 with saturated_window_pixels 450: the walker passing the
+  // robot, its legs lost against the striped floor, was placed 10 m away
+  // (the blob's foot too high); 0.7 s later, legs found, 3.5 m away, 13 deg
+  // on: 6.7 m from its memory, more than a walk and the range error allow.
+  // Sightings from a robot at (route, 0), 15 a second, `range` from it.
+  const auto sighted = [](AlarmLogic& logic, double t0, double seconds, double route0, double bearing_deg,
+                          double range0, double range_rate, double height_m) {
+    int alarms = 0;
+    for (double t = 0.0; t <= seconds + 1e-9; t += 1.0 / 15.0) {
+      const double route = route0 + 0.25 * t;
+      const double range = range0 + range_rate * t;
+      const double bearing = bearing_deg * M_PI / 180.0;
+      const double x = route + range * std::cos(bearing);
+      const double y = range * std::sin(bearing);
+      TrackObservation o = placedAt(t0 + t, route, columnOf(route, x, y), x, y);
+      o.height_m = height_m;
+      alarms += logic.update(o).has_value() ? 1 : 0;
+    }
+    logic.update(seen(t0 + seconds + 0.1, route0, 0.0f, false));
+    return alarms;
+  };
+  for (const double height : {kUnknownHeight, 1.8}) {
+    AlarmLogic logic({}, kSpec, "robust");
+    logic.update(seen(0.0, 0.0, 0.0f, false));
+    // Followed 2 s walking away at 1.1 m/s, 30 deg off, 10 m at the end.
+    EXPECT_EQ(sighted(logic, 10.0, 2.0, 5.0, 30.0, 7.8, 1.1, height), 1);
+    // 17 deg off, 3.5 m away, standing.
+    EXPECT_EQ(sighted(logic, 12.67, 1.0, 5.67, 17.0, 3.5, 0.0, height), std::isnan(height) ? 1 : 0)
+        << "height " << height;
+  }
+  // Far from its line of sight (60 deg on) it is someone else.
+  AlarmLogic logic({}, kSpec, "robust");
+  logic.update(seen(0.0, 0.0, 0.0f, false));
+  EXPECT_EQ(sighted(logic, 10.0, 2.0, 5.0, 30.0, 7.8, 1.1, 1.8), 1);
+  EXPECT_EQ(sighted(logic, 12.67, 1.0, 5.67, 90.0, 3.5, 0.0, 1.8), 1);
+}
+
 TEST(AlarmLogic, APersonBehindAStillObjectIsNotIt) {
   // Lab seed 1 with looser upright blobs: the filter on the suitcase (5.2 m
   // along, 3 m ahead) found the walker 2.1 m behind it, 8 degrees off, within
@@ -577,18 +586,13 @@ TEST(AlarmLogic, APersonBehindAStillObjectIsNotIt) {
   // who did not alarm, and the suitcase, seen again from farther on, did a
   // second time. Followed on (the walker's range held at the suitcase's, as
   // for a hidden foot) or judged afresh after the track was lost between.
-  const auto px = [](double route_m, double x_m, double y_m) {
-    double deg = std::atan2(y_m, x_m - route_m) * 180.0 / 3.14159265358979;
-    if (deg < 0.0) deg += 360.0;
-    return static_cast<float>(deg * 2.0);  // 720 px = 360 degrees
-  };
   for (const bool lost_between : {false, true}) {
     AlarmLogic logic({}, kSpec, "robust");
     logic.update(seen(0.0, 0.0, 0.0f, false));
     int alarms = 0;
     for (double t = 0.0; t <= 1.0; t += 1.0 / 15.0) {
       const double route = 2.2 + 0.1 * t;
-      TrackObservation o = placedAt(20.0 + t, route, px(route, 5.2, 0.25), 5.2, 0.25);
+      TrackObservation o = placedAt(20.0 + t, route, columnOf(route, 5.2, 0.25), 5.2, 0.25);
       o.height_m = 0.5;
       alarms += logic.update(o) ? 1 : 0;
     }
@@ -600,7 +604,7 @@ TEST(AlarmLogic, APersonBehindAStillObjectIsNotIt) {
       // suitcase.
       const double x = 7.2;
       const double y = 0.9;
-      TrackObservation o = placedAt(20.0 + t, route, px(route, x, y), x, y);
+      TrackObservation o = placedAt(20.0 + t, route, columnOf(route, x, y), x, y);
       o.height_m = 1.7;
       alarms += logic.update(o) ? 1 : 0;
     }
@@ -608,7 +612,7 @@ TEST(AlarmLogic, APersonBehindAStillObjectIsNotIt) {
     logic.update(seen(23.1, 2.5, 100.0f, false));
     for (double t = 0.0; t <= 1.0; t += 1.0 / 15.0) {
       const double route = 8.8 + 0.1 * t;
-      TrackObservation o = placedAt(40.0 + t, route, px(route, 5.2, 0.25), 5.2, 0.25);
+      TrackObservation o = placedAt(40.0 + t, route, columnOf(route, 5.2, 0.25), 5.2, 0.25);
       o.height_m = 0.5;
       alarms += logic.update(o) ? 1 : 0;
     }
